@@ -1,0 +1,1 @@
+//! Evaluation: relations metric, trajectory errors, map quality.

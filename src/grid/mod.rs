@@ -1,0 +1,1 @@
+//! The tiled copy-on-write log-odds occupancy grid.

@@ -1,0 +1,14 @@
+//! # gridslam
+//!
+//! Offline 2D occupancy-grid SLAM from laser logs: a grid-based Rao-Blackwellized particle
+//! filter in the style of GMapping (Grisetti, Stachniss, Burgard 2005/2007).
+#![warn(missing_docs)]
+
+pub mod eval;
+pub mod export;
+pub mod geometry;
+pub mod grid;
+pub mod log;
+pub mod sim;
+
+pub use geometry::{wrap_angle, Point2, Pose2};

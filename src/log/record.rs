@@ -1,0 +1,116 @@
+//! What a log holds, independent of its file format: laser scans with their geometry and
+//! odometry, and parameters.
+
+use crate::geometry::{Point2, Pose2};
+use serde::{Deserialize, Serialize};
+
+/// Which message a scan came from (kept so a writer can reproduce it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ScanSource {
+    /// Old-style `FLASER` (front laser) line.
+    Flaser,
+    /// Old-style `RLASER` (rear laser) line.
+    Rlaser,
+    /// `ROBOTLASER1` line (geometry and poses on the line).
+    RobotLaser1,
+    /// `RAWLASER1..4` line, the number given; odometry interpolated from `ODOM` lines.
+    RawLaser(u8),
+}
+
+/// Beam geometry of a laser scan.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LaserGeometry {
+    /// Angle of the first beam in the laser frame, radians.
+    pub start_angle_rad: f64,
+    /// Angle between consecutive beams, radians.
+    pub angle_increment_rad: f64,
+    /// Largest range the sensor reports; readings at or beyond it are "no return", metres.
+    pub max_range_m: f64,
+}
+
+impl LaserGeometry {
+    /// Geometry of an old-style `FLASER`/`RLASER` line with `n` beams: 180/181 beams are 1°
+    /// steps over 180° from -90°, 360/361 are 0.5° steps (DESIGN.md). Other counts are spread
+    /// evenly over 180° from -90°.
+    pub fn for_old_format(n: usize, max_range_m: f64) -> Self {
+        let step_deg = match n {
+            180 | 181 => 1.0,
+            360 | 361 => 0.5,
+            0 | 1 => 1.0,
+            n => 180.0 / (n as f64 - 1.0),
+        };
+        LaserGeometry {
+            start_angle_rad: (-90.0f64).to_radians(),
+            angle_increment_rad: step_deg.to_radians(),
+            max_range_m,
+        }
+    }
+
+    /// Angle of beam `i` in the laser frame, radians.
+    #[inline]
+    pub fn beam_angle(&self, i: usize) -> f64 {
+        self.start_angle_rad + self.angle_increment_rad * i as f64
+    }
+}
+
+/// One laser scan with the odometry at its time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scan {
+    /// Ranges in metres, one per beam. Non-finite, zero, negative or `>= max_range_m` readings
+    /// are "no return" (see [`Scan::is_return`]).
+    pub ranges: Vec<f64>,
+    /// Beam geometry.
+    pub geometry: LaserGeometry,
+    /// Pose of the laser on the robot (robot frame).
+    pub laser_offset: Pose2,
+    /// Odometry pose of the robot at the scan time.
+    pub odometry: Pose2,
+    /// The ipc timestamp (third field from the end): the one the benchmark's relations use, s.
+    pub timestamp_s: f64,
+    /// The logger timestamp (last field), s.
+    pub logger_timestamp_s: f64,
+    /// Host name field.
+    pub host: String,
+    /// The message it came from.
+    pub source: ScanSource,
+    /// 1-based line number in the log it was read from (0 if not read from a file).
+    pub line: u64,
+}
+
+impl Scan {
+    /// True when reading `r` is a real return (it marks a hit).
+    #[inline]
+    pub fn is_return(&self, r: f64) -> bool {
+        r.is_finite() && r > 0.0 && r < self.geometry.max_range_m
+    }
+
+    /// Pose of the laser in the odometry frame.
+    pub fn laser_odometry_pose(&self) -> Pose2 {
+        self.odometry.compose(self.laser_offset)
+    }
+
+    /// Endpoint of beam `i` at `range_m` in the robot frame.
+    pub fn endpoint_robot_frame(&self, i: usize, range_m: f64) -> Point2 {
+        let a = self.geometry.beam_angle(i);
+        self.laser_offset
+            .transform_point(Point2::new(range_m * a.cos(), range_m * a.sin()))
+    }
+}
+
+/// A `PARAM name value` line.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Param {
+    /// Parameter name.
+    pub name: String,
+    /// Its value, as written.
+    pub value: String,
+}
+
+/// One item of a log, in log order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Record {
+    /// A laser scan.
+    Scan(Scan),
+    /// A parameter.
+    Param(Param),
+}

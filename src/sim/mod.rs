@@ -1,0 +1,1 @@
+//! A laser and odometry simulator with ground truth.
