@@ -173,7 +173,10 @@ mod tests {
         let a = Pose2::new(0.5, 0.25, -1.0);
         let d = Pose2::new(1.0, -2.0, 3.0);
         assert!(close(a.between(a.compose(d)), d));
-        assert!(close(a.between(a.compose(d)), a.inverse().compose(a.compose(d))));
+        assert!(close(
+            a.between(a.compose(d)),
+            a.inverse().compose(a.compose(d))
+        ));
     }
 
     #[test]

@@ -1,1 +1,20 @@
 //! The tiled copy-on-write log-odds occupancy grid.
+//!
+//! A [`TiledGrid`] is a growable table of square tiles behind `Arc`: cloning a grid (a
+//! particle's map after resampling) copies only the pointers, and a write copies the one
+//! tile it touches if that tile is shared (`Arc::make_mut`).
+
+mod cell;
+mod log_odds;
+mod raycast;
+mod tile;
+mod tiled_grid;
+
+pub use cell::{CellIndex, GridGeometry, TileIndex, TILE_CELLS, TILE_SIZE};
+pub use log_odds::{
+    is_occupied, log_odds_from_probability, probability_from_log_odds, LogOddsConfig,
+    LogOddsUpdate, OCCUPIED_LOG_ODDS,
+};
+pub use raycast::for_each_cell_on_line;
+pub use tile::Tile;
+pub use tiled_grid::{GridError, InsertScratch, MapLimits, TiledGrid, WorldBeam};

@@ -1,0 +1,80 @@
+//! One square tile of cells: log-odds plus a "known" bit per cell. Tiles live behind `Arc`
+//! in the grid's table, so cloning a grid shares them and writing copies only the written one.
+
+use super::cell::TILE_CELLS;
+use bitvec::prelude::*;
+
+type KnownBits = BitArr!(for TILE_CELLS, in u64, Lsb0);
+
+/// A `TILE_SIZE × TILE_SIZE` block of cells, row-major.
+#[derive(Clone)]
+pub struct Tile {
+    log_odds: Box<[f32; TILE_CELLS]>,
+    known: KnownBits,
+    /// Number of cells with `is_occupied(log_odds)`, kept up to date by the setters.
+    occupied: u32,
+}
+
+impl Default for Tile {
+    fn default() -> Self {
+        Tile {
+            log_odds: Box::new([0.0; TILE_CELLS]),
+            known: BitArray::ZERO,
+            occupied: 0,
+        }
+    }
+}
+
+impl std::fmt::Debug for Tile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tile")
+            .field("known_cells", &self.known.count_ones())
+            .field("occupied_cells", &self.occupied)
+            .finish()
+    }
+}
+
+impl Tile {
+    /// Log-odds of the cell at `offset`.
+    #[inline]
+    pub fn log_odds(&self, offset: usize) -> f32 {
+        self.log_odds[offset]
+    }
+
+    /// Whether the cell at `offset` was ever observed.
+    #[inline]
+    pub fn is_known(&self, offset: usize) -> bool {
+        self.known[offset]
+    }
+
+    /// Number of occupied cells in the tile.
+    #[inline]
+    pub fn occupied_count(&self) -> u32 {
+        self.occupied
+    }
+
+    /// Number of observed cells in the tile.
+    pub fn known_count(&self) -> usize {
+        self.known.count_ones()
+    }
+
+    /// Sets a cell's log-odds, marks it known, and returns whether its occupied state changed.
+    #[inline]
+    pub fn set(&mut self, offset: usize, l: f32) -> bool {
+        let before = super::log_odds::is_occupied(self.log_odds[offset]);
+        let after = super::log_odds::is_occupied(l);
+        self.log_odds[offset] = l;
+        self.known.set(offset, true);
+        if before != after {
+            if after {
+                self.occupied += 1;
+            } else {
+                self.occupied -= 1;
+            }
+        }
+        before != after
+    }
+
+    /// Approximate heap bytes of one tile.
+    pub const BYTES: usize = TILE_CELLS * 4 + TILE_CELLS / 8 + 16;
+}

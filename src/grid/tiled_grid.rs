@@ -1,0 +1,541 @@
+//! The tiled, growable, copy-on-write log-odds grid.
+
+use super::cell::{CellIndex, GridGeometry, TileIndex, TILE_CELLS, TILE_SIZE};
+use super::log_odds::{is_occupied, LogOddsConfig, LogOddsUpdate};
+use super::raycast::for_each_cell_on_line;
+use super::tile::Tile;
+use crate::export::{CellState, OccupancyImage};
+use crate::geometry::Point2;
+use bitvec::vec::BitVec;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Bounds on how large a map may grow, so that a garbage pose cannot allocate gigabytes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapLimits {
+    /// Largest side of the mapped area, metres (in x and in y separately).
+    pub max_extent_m: f64,
+}
+
+impl Default for MapLimits {
+    fn default() -> Self {
+        MapLimits {
+            max_extent_m: 2000.0,
+        }
+    }
+}
+
+/// Errors of grid operations.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GridError {
+    /// The map would grow past [`MapLimits::max_extent_m`].
+    #[error(
+        "the map would grow to {needed_m:.0} m × {needed_y_m:.0} m to reach ({x_m:.1} m, {y_m:.1} m), \
+         beyond the limit of {limit_m:.0} m (max_extent_m); the pose is probably garbage, or raise the limit"
+    )]
+    ExtentExceeded {
+        /// Extent in x the map would need, metres.
+        needed_m: f64,
+        /// Extent in y the map would need, metres.
+        needed_y_m: f64,
+        /// World x of the point that did not fit.
+        x_m: f64,
+        /// World y of the point that did not fit.
+        y_m: f64,
+        /// The configured limit.
+        limit_m: f64,
+    },
+    /// A non-finite coordinate was given.
+    #[error("non-finite coordinate ({x}, {y}) given to the grid")]
+    NotFinite {
+        /// x given.
+        x: f64,
+        /// y given.
+        y: f64,
+    },
+}
+
+/// One beam for insertion: its endpoint in world coordinates, and whether it ended in a hit
+/// (a return within the usable range) or only clears the cells up to the endpoint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorldBeam {
+    /// Endpoint, world metres.
+    pub end: Point2,
+    /// True when the endpoint cell is a hit.
+    pub hit: bool,
+}
+
+/// Reusable scratch memory for [`TiledGrid::insert_scan`] (two bitmaps over the scan's
+/// bounding box and the list of cells whose occupied state flipped).
+#[derive(Debug, Default, Clone)]
+pub struct InsertScratch {
+    hit: BitVec,
+    seen: BitVec,
+    ends: Vec<(CellIndex, bool)>,
+    /// Cells whose occupied state changed in the last insertion.
+    pub flipped: Vec<CellIndex>,
+}
+
+/// The occupancy grid: a growable table of `Arc<Tile>` covering a rectangle of tiles.
+/// Cells outside the table or in absent tiles are unknown with log-odds 0.
+#[derive(Debug, Clone)]
+pub struct TiledGrid {
+    geometry: GridGeometry,
+    update: LogOddsUpdate,
+    limits: MapLimits,
+    /// Tile index of table entry 0.
+    origin: TileIndex,
+    width: usize,
+    height: usize,
+    tiles: Vec<Option<Arc<Tile>>>,
+}
+
+impl TiledGrid {
+    /// An empty grid.
+    pub fn new(geometry: GridGeometry, sensor: &LogOddsConfig, limits: MapLimits) -> Self {
+        TiledGrid {
+            geometry,
+            update: sensor.update(),
+            limits,
+            origin: TileIndex { x: 0, y: 0 },
+            width: 0,
+            height: 0,
+            tiles: Vec::new(),
+        }
+    }
+
+    /// The world <-> cell conversion of this grid.
+    #[inline]
+    pub fn geometry(&self) -> &GridGeometry {
+        &self.geometry
+    }
+
+    /// The tile-table rectangle: first tile, width and height in tiles.
+    pub fn table_bounds(&self) -> (TileIndex, usize, usize) {
+        (self.origin, self.width, self.height)
+    }
+
+    #[inline]
+    fn slot(&self, t: TileIndex) -> Option<usize> {
+        let dx = t.x.wrapping_sub(self.origin.x);
+        let dy = t.y.wrapping_sub(self.origin.y);
+        if dx < 0 || dy < 0 || dx as usize >= self.width || dy as usize >= self.height {
+            return None;
+        }
+        Some(dy as usize * self.width + dx as usize)
+    }
+
+    /// The tile at `t`, if it exists.
+    #[inline]
+    pub fn tile(&self, t: TileIndex) -> Option<&Arc<Tile>> {
+        self.slot(t).and_then(|s| self.tiles[s].as_ref())
+    }
+
+    /// Log-odds of a cell (0 for never-observed cells).
+    #[inline]
+    pub fn log_odds(&self, c: CellIndex) -> f32 {
+        self.tile(c.tile())
+            .map_or(0.0, |t| t.log_odds(c.offset_in_tile()))
+    }
+
+    /// Whether a cell was ever observed.
+    #[inline]
+    pub fn is_known(&self, c: CellIndex) -> bool {
+        self.tile(c.tile())
+            .is_some_and(|t| t.is_known(c.offset_in_tile()))
+    }
+
+    /// Whether a cell is occupied (probability above 0.5).
+    #[inline]
+    pub fn is_occupied(&self, c: CellIndex) -> bool {
+        is_occupied(self.log_odds(c))
+    }
+
+    /// Grows the tile table so that it covers the cells from `lo` to `hi` (inclusive).
+    pub fn ensure_covers(&mut self, lo: CellIndex, hi: CellIndex) -> Result<(), GridError> {
+        let (tlo, thi) = (lo.tile(), hi.tile());
+        if self.width > 0 && self.slot(tlo).is_some() && self.slot(thi).is_some() {
+            return Ok(());
+        }
+        let (mut x0, mut y0, mut x1, mut y1) = (tlo.x, tlo.y, thi.x, thi.y);
+        if self.width > 0 {
+            x0 = x0.min(self.origin.x);
+            y0 = y0.min(self.origin.y);
+            x1 = x1.max(self.origin.x + self.width as i32 - 1);
+            y1 = y1.max(self.origin.y + self.height as i32 - 1);
+        }
+        let tile_m = TILE_SIZE as f64 * self.geometry.resolution_m();
+        let (w, h) = ((x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64);
+        if w * tile_m > self.limits.max_extent_m + 2.0 * tile_m
+            || h * tile_m > self.limits.max_extent_m + 2.0 * tile_m
+        {
+            let far = if self.slot(tlo).is_none() { lo } else { hi };
+            let p = self.geometry.cell_center(far);
+            return Err(GridError::ExtentExceeded {
+                needed_m: w * tile_m,
+                needed_y_m: h * tile_m,
+                x_m: p.x,
+                y_m: p.y,
+                limit_m: self.limits.max_extent_m,
+            });
+        }
+        // Grow with some slack in the direction of growth, so a robot driving off the edge
+        // does not re-allocate the table on every scan.
+        if self.width > 0 {
+            let slack = 2;
+            if x0 < self.origin.x {
+                x0 -= slack;
+            }
+            if y0 < self.origin.y {
+                y0 -= slack;
+            }
+            if x1 > self.origin.x + self.width as i32 - 1 {
+                x1 += slack;
+            }
+            if y1 > self.origin.y + self.height as i32 - 1 {
+                y1 += slack;
+            }
+        }
+        let (nw, nh) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
+        let mut tiles = vec![None; nw * nh];
+        for ty in 0..self.height {
+            for tx in 0..self.width {
+                let gx = self.origin.x + tx as i32 - x0;
+                let gy = self.origin.y + ty as i32 - y0;
+                tiles[gy as usize * nw + gx as usize] = self.tiles[ty * self.width + tx].take();
+            }
+        }
+        self.origin = TileIndex { x: x0, y: y0 };
+        self.width = nw;
+        self.height = nh;
+        self.tiles = tiles;
+        Ok(())
+    }
+
+    /// The tile at `t` for writing: created if absent, copied first if shared
+    /// (`Arc::make_mut`). The table must already cover `t`.
+    #[inline]
+    fn tile_mut(&mut self, t: TileIndex) -> &mut Tile {
+        let s = self
+            .slot(t)
+            .expect("tile_mut: ensure_covers was called for this region");
+        Arc::make_mut(self.tiles[s].get_or_insert_with(Default::default))
+    }
+
+    /// Applies a hit or a miss to one cell; returns whether its occupied state flipped.
+    /// The table must cover the cell.
+    #[inline]
+    fn apply(&mut self, c: CellIndex, hit: bool) -> bool {
+        let u = self.update;
+        let tile = self.tile_mut(c.tile());
+        let o = c.offset_in_tile();
+        let l = tile.log_odds(o);
+        let nl = if hit { u.apply_hit(l) } else { u.apply_miss(l) };
+        tile.set(o, nl)
+    }
+
+    /// Updates one cell with a hit or miss (growing the map if needed).
+    pub fn update_cell(&mut self, c: CellIndex, hit: bool) -> Result<bool, GridError> {
+        self.ensure_covers(c, c)?;
+        Ok(self.apply(c, hit))
+    }
+
+    /// Sets a cell's log-odds directly (tests and tools).
+    pub fn set_log_odds(&mut self, c: CellIndex, l: f32) -> Result<(), GridError> {
+        self.ensure_covers(c, c)?;
+        self.tile_mut(c.tile()).set(c.offset_in_tile(), l);
+        Ok(())
+    }
+
+    /// Inserts one scan: every cell a beam crosses gets a miss, the endpoint cell of a hit
+    /// beam gets a hit. Each cell is updated at most once per scan (a cell crossed by
+    /// several beams gets one miss) and a hit wins over a miss. The cells whose occupied
+    /// state flipped are left in `scratch.flipped`.
+    pub fn insert_scan(
+        &mut self,
+        origin: Point2,
+        beams: &[WorldBeam],
+        scratch: &mut InsertScratch,
+    ) -> Result<(), GridError> {
+        scratch.flipped.clear();
+        if !(origin.x.is_finite() && origin.y.is_finite()) {
+            return Err(GridError::NotFinite {
+                x: origin.x,
+                y: origin.y,
+            });
+        }
+        let o = self.geometry.cell_of(origin);
+        let (mut lo, mut hi) = (o, o);
+        scratch.ends.clear();
+        for b in beams {
+            if !(b.end.x.is_finite() && b.end.y.is_finite()) {
+                return Err(GridError::NotFinite {
+                    x: b.end.x,
+                    y: b.end.y,
+                });
+            }
+            let c = self.geometry.cell_of(b.end);
+            lo = CellIndex::new(lo.x.min(c.x), lo.y.min(c.y));
+            hi = CellIndex::new(hi.x.max(c.x), hi.y.max(c.y));
+            scratch.ends.push((c, b.hit));
+        }
+        self.ensure_covers(lo, hi)?;
+        let w = (hi.x - lo.x + 1) as usize;
+        let n = w * (hi.y - lo.y + 1) as usize;
+        let idx = |c: CellIndex| (c.y - lo.y) as usize * w + (c.x - lo.x) as usize;
+        scratch.hit.clear();
+        scratch.hit.resize(n, false);
+        scratch.seen.clear();
+        scratch.seen.resize(n, false);
+        for &(c, hit) in &scratch.ends {
+            if hit {
+                scratch.hit.set(idx(c), true);
+            }
+        }
+        let ends = std::mem::take(&mut scratch.ends);
+        for &(end, hit) in &ends {
+            for_each_cell_on_line(o, end, |c| {
+                let i = idx(c);
+                if (hit && c == end) || scratch.hit[i] || scratch.seen[i] {
+                    return;
+                }
+                scratch.seen.set(i, true);
+                if self.apply(c, false) {
+                    scratch.flipped.push(c);
+                }
+            });
+        }
+        for &(c, hit) in &ends {
+            let i = idx(c);
+            if hit && !scratch.seen[i] {
+                scratch.seen.set(i, true);
+                if self.apply(c, true) {
+                    scratch.flipped.push(c);
+                }
+            }
+        }
+        scratch.ends = ends;
+        Ok(())
+    }
+
+    /// Iterates over the tiles that exist: `(index, tile)`.
+    pub fn tiles(&self) -> impl Iterator<Item = (TileIndex, &Arc<Tile>)> + '_ {
+        self.tiles.iter().enumerate().filter_map(move |(s, t)| {
+            t.as_ref().map(|t| {
+                (
+                    TileIndex {
+                        x: self.origin.x + (s % self.width) as i32,
+                        y: self.origin.y + (s / self.width) as i32,
+                    },
+                    t,
+                )
+            })
+        })
+    }
+
+    /// Bounding box (inclusive) of the observed cells, or `None` for an empty map.
+    pub fn known_bounds(&self) -> Option<(CellIndex, CellIndex)> {
+        let mut b: Option<(CellIndex, CellIndex)> = None;
+        for (ti, tile) in self.tiles() {
+            if tile.known_count() == 0 {
+                continue;
+            }
+            for o in 0..TILE_CELLS {
+                if tile.is_known(o) {
+                    let c = ti.cell(o % TILE_SIZE, o / TILE_SIZE);
+                    b = Some(match b {
+                        None => (c, c),
+                        Some((lo, hi)) => (
+                            CellIndex::new(lo.x.min(c.x), lo.y.min(c.y)),
+                            CellIndex::new(hi.x.max(c.x), hi.y.max(c.y)),
+                        ),
+                    });
+                }
+            }
+        }
+        b
+    }
+
+    /// The map as a three-state image cropped to the observed area plus `margin_cells`:
+    /// known and occupied (p > 0.5) → occupied, known otherwise → free, never observed →
+    /// unknown.
+    pub fn to_image(&self, margin_cells: i32) -> OccupancyImage {
+        let res = self.geometry.resolution_m();
+        let Some((lo, hi)) = self.known_bounds() else {
+            return OccupancyImage::new(0, 0, res, 0.0, 0.0, CellState::Unknown);
+        };
+        let lo = CellIndex::new(lo.x - margin_cells, lo.y - margin_cells);
+        let hi = CellIndex::new(hi.x + margin_cells, hi.y + margin_cells);
+        let (w, h) = ((hi.x - lo.x + 1) as usize, (hi.y - lo.y + 1) as usize);
+        let corner = self.geometry.cell_corner(lo);
+        let mut img = OccupancyImage::new(w, h, res, corner.x, corner.y, CellState::Unknown);
+        for row in 0..h {
+            for col in 0..w {
+                let c = CellIndex::new(lo.x + col as i32, lo.y + row as i32);
+                if let Some(t) = self.tile(c.tile()) {
+                    let o = c.offset_in_tile();
+                    if t.is_known(o) {
+                        img.cells[row * w + col] = if is_occupied(t.log_odds(o)) {
+                            CellState::Occupied
+                        } else {
+                            CellState::Free
+                        };
+                    }
+                }
+            }
+        }
+        img
+    }
+
+    /// Number of tiles that exist.
+    pub fn tile_count(&self) -> usize {
+        self.tiles.iter().filter(|t| t.is_some()).count()
+    }
+
+    /// Bytes this grid holds on its own: the table plus the tiles no other grid shares
+    /// (a shared tile counts `1 / strong_count`).
+    pub fn owned_bytes(&self) -> f64 {
+        let table = (self.tiles.len() * std::mem::size_of::<Option<Arc<Tile>>>()) as f64;
+        table
+            + self
+                .tiles
+                .iter()
+                .flatten()
+                .map(|t| Tile::BYTES as f64 / Arc::strong_count(t) as f64)
+                .sum::<f64>()
+    }
+
+    /// True when both grids hold the very same allocation for tile `t` (copy-on-write check).
+    pub fn shares_tile_with(&self, other: &TiledGrid, t: TileIndex) -> bool {
+        match (self.tile(t), other.tile(t)) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            _ => false,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(res: f64) -> TiledGrid {
+        TiledGrid::new(
+            GridGeometry::new(res).unwrap(),
+            &LogOddsConfig::default(),
+            MapLimits::default(),
+        )
+    }
+
+    fn beam(x: f64, y: f64, hit: bool) -> WorldBeam {
+        WorldBeam {
+            end: Point2::new(x, y),
+            hit,
+        }
+    }
+
+    #[test]
+    fn ray_marks_free_cells_and_a_hit_at_the_end() {
+        let mut g = grid(0.1);
+        let mut s = InsertScratch::default();
+        g.insert_scan(Point2::new(0.05, 0.05), &[beam(1.05, 0.05, true)], &mut s)
+            .unwrap();
+        for x in 0..10 {
+            assert!(g.is_known(CellIndex::new(x, 0)));
+            assert!(!g.is_occupied(CellIndex::new(x, 0)), "cell {x} free");
+        }
+        assert!(g.is_occupied(CellIndex::new(10, 0)));
+        assert!(!g.is_known(CellIndex::new(11, 0)));
+        assert_eq!(s.flipped, vec![CellIndex::new(10, 0)]);
+    }
+
+    #[test]
+    fn a_beam_without_return_only_clears() {
+        let mut g = grid(0.1);
+        let mut s = InsertScratch::default();
+        g.insert_scan(Point2::new(0.05, 0.05), &[beam(-1.0, 0.05, false)], &mut s)
+            .unwrap();
+        assert!(g.is_known(CellIndex::new(-10, 0)));
+        assert!(!g.is_occupied(CellIndex::new(-10, 0)));
+        assert!(g.log_odds(CellIndex::new(-10, 0)) < 0.0);
+    }
+
+    #[test]
+    fn each_cell_is_updated_once_per_scan_and_hits_win() {
+        let mut g = grid(0.1);
+        let u = LogOddsConfig::default().update();
+        let mut s = InsertScratch::default();
+        // Three beams along the same line: the shared cells get one miss only; the first
+        // beam's endpoint (1.0 m) is crossed by the longer beams but stays a hit.
+        let beams = [
+            beam(1.05, 0.05, true),
+            beam(2.05, 0.05, true),
+            beam(2.05, 0.06, true),
+        ];
+        g.insert_scan(Point2::new(0.05, 0.05), &beams, &mut s)
+            .unwrap();
+        assert_eq!(g.log_odds(CellIndex::new(5, 0)), u.miss);
+        assert_eq!(g.log_odds(CellIndex::new(10, 0)), u.hit);
+        assert_eq!(g.log_odds(CellIndex::new(20, 0)), u.hit);
+    }
+
+    #[test]
+    fn grid_grows_in_every_direction_and_keeps_cells() {
+        let mut g = grid(0.05);
+        g.update_cell(CellIndex::new(3, 3), true).unwrap();
+        g.update_cell(CellIndex::new(-500, 700), true).unwrap();
+        g.update_cell(CellIndex::new(900, -130), false).unwrap();
+        assert!(g.is_occupied(CellIndex::new(3, 3)));
+        assert!(g.is_occupied(CellIndex::new(-500, 700)));
+        assert!(g.is_known(CellIndex::new(900, -130)));
+        assert!(!g.is_known(CellIndex::new(0, 0)));
+        assert_eq!(g.tile_count(), 3);
+    }
+
+    #[test]
+    fn garbage_pose_is_a_clear_error_not_an_allocation() {
+        let mut g = grid(0.05);
+        let mut s = InsertScratch::default();
+        let err = g
+            .insert_scan(Point2::new(0.0, 0.0), &[beam(1.0e7, 0.0, true)], &mut s)
+            .unwrap_err();
+        assert!(matches!(err, GridError::ExtentExceeded { .. }));
+        assert!(err.to_string().contains("max_extent_m"));
+        assert!(g.tiles.len() < 10);
+        let err = g
+            .insert_scan(Point2::new(f64::NAN, 0.0), &[], &mut s)
+            .unwrap_err();
+        assert!(matches!(err, GridError::NotFinite { .. }));
+    }
+
+    #[test]
+    fn written_clone_leaves_its_sibling_unchanged_and_shares_untouched_tiles() {
+        let mut a = grid(0.05);
+        a.update_cell(CellIndex::new(1, 1), true).unwrap();
+        a.update_cell(CellIndex::new(100, 1), true).unwrap();
+        let mut b = a.clone();
+        let (t0, t1) = (CellIndex::new(1, 1).tile(), CellIndex::new(100, 1).tile());
+        assert!(a.shares_tile_with(&b, t0) && a.shares_tile_with(&b, t1));
+        b.update_cell(CellIndex::new(2, 1), true).unwrap();
+        assert!(b.is_occupied(CellIndex::new(2, 1)));
+        assert!(!a.is_known(CellIndex::new(2, 1)), "sibling unchanged");
+        assert!(!a.shares_tile_with(&b, t0), "written tile was copied");
+        assert!(
+            a.shares_tile_with(&b, t1),
+            "untouched tile is the same allocation"
+        );
+    }
+
+    #[test]
+    fn image_export_crops_to_known_area_with_margin() {
+        let mut g = grid(0.1);
+        g.update_cell(CellIndex::new(-3, 2), true).unwrap();
+        g.update_cell(CellIndex::new(4, 5), false).unwrap();
+        let img = g.to_image(1);
+        assert_eq!((img.width, img.height), (10, 6));
+        assert!((img.origin_x_m - -0.4).abs() < 1e-12 && (img.origin_y_m - 0.1).abs() < 1e-12);
+        assert_eq!(img.state_at(-0.25, 0.25), CellState::Occupied);
+        assert_eq!(img.state_at(0.45, 0.55), CellState::Free);
+        assert_eq!(img.state_at(0.05, 0.35), CellState::Unknown);
+    }
+}
