@@ -9,6 +9,7 @@ pub mod export;
 pub mod geometry;
 pub mod grid;
 pub mod log;
+pub mod matching;
 pub mod sim;
 
 pub use geometry::{wrap_angle, Point2, Pose2};

@@ -8,6 +8,7 @@ mod cell;
 mod log_odds;
 mod raycast;
 mod tile;
+mod tile_table;
 mod tiled_grid;
 
 pub use cell::{CellIndex, GridGeometry, TileIndex, TILE_CELLS, TILE_SIZE};
@@ -17,4 +18,5 @@ pub use log_odds::{
 };
 pub use raycast::for_each_cell_on_line;
 pub use tile::Tile;
+pub use tile_table::TileTable;
 pub use tiled_grid::{GridError, InsertScratch, MapLimits, TiledGrid, WorldBeam};

@@ -4,6 +4,7 @@ use super::cell::{CellIndex, GridGeometry, TileIndex, TILE_CELLS, TILE_SIZE};
 use super::log_odds::{is_occupied, LogOddsConfig, LogOddsUpdate};
 use super::raycast::for_each_cell_on_line;
 use super::tile::Tile;
+use super::tile_table::TileTable;
 use crate::export::{CellState, OccupancyImage};
 use crate::geometry::Point2;
 use bitvec::vec::BitVec;
@@ -84,11 +85,7 @@ pub struct TiledGrid {
     geometry: GridGeometry,
     update: LogOddsUpdate,
     limits: MapLimits,
-    /// Tile index of table entry 0.
-    origin: TileIndex,
-    width: usize,
-    height: usize,
-    tiles: Vec<Option<Arc<Tile>>>,
+    tiles: TileTable<Tile>,
 }
 
 impl TiledGrid {
@@ -98,10 +95,7 @@ impl TiledGrid {
             geometry,
             update: sensor.update(),
             limits,
-            origin: TileIndex { x: 0, y: 0 },
-            width: 0,
-            height: 0,
-            tiles: Vec::new(),
+            tiles: TileTable::default(),
         }
     }
 
@@ -113,23 +107,13 @@ impl TiledGrid {
 
     /// The tile-table rectangle: first tile, width and height in tiles.
     pub fn table_bounds(&self) -> (TileIndex, usize, usize) {
-        (self.origin, self.width, self.height)
-    }
-
-    #[inline]
-    fn slot(&self, t: TileIndex) -> Option<usize> {
-        let dx = t.x.wrapping_sub(self.origin.x);
-        let dy = t.y.wrapping_sub(self.origin.y);
-        if dx < 0 || dy < 0 || dx as usize >= self.width || dy as usize >= self.height {
-            return None;
-        }
-        Some(dy as usize * self.width + dx as usize)
+        self.tiles.bounds()
     }
 
     /// The tile at `t`, if it exists.
     #[inline]
     pub fn tile(&self, t: TileIndex) -> Option<&Arc<Tile>> {
-        self.slot(t).and_then(|s| self.tiles[s].as_ref())
+        self.tiles.get(t)
     }
 
     /// Log-odds of a cell (0 for never-observed cells).
@@ -152,64 +136,30 @@ impl TiledGrid {
         is_occupied(self.log_odds(c))
     }
 
-    /// Grows the tile table so that it covers the cells from `lo` to `hi` (inclusive).
+    /// Grows the tile table so that it covers the cells from `lo` to `hi` (inclusive), or
+    /// fails with [`GridError::ExtentExceeded`] when that would pass the map limits.
     pub fn ensure_covers(&mut self, lo: CellIndex, hi: CellIndex) -> Result<(), GridError> {
         let (tlo, thi) = (lo.tile(), hi.tile());
-        if self.width > 0 && self.slot(tlo).is_some() && self.slot(thi).is_some() {
+        if self.tiles.covers(tlo) && self.tiles.covers(thi) {
             return Ok(());
         }
-        let (mut x0, mut y0, mut x1, mut y1) = (tlo.x, tlo.y, thi.x, thi.y);
-        if self.width > 0 {
-            x0 = x0.min(self.origin.x);
-            y0 = y0.min(self.origin.y);
-            x1 = x1.max(self.origin.x + self.width as i32 - 1);
-            y1 = y1.max(self.origin.y + self.height as i32 - 1);
-        }
+        let (x0, y0, x1, y1) = self.tiles.union_bounds(tlo, thi);
         let tile_m = TILE_SIZE as f64 * self.geometry.resolution_m();
-        let (w, h) = ((x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64);
-        if w * tile_m > self.limits.max_extent_m + 2.0 * tile_m
-            || h * tile_m > self.limits.max_extent_m + 2.0 * tile_m
-        {
-            let far = if self.slot(tlo).is_none() { lo } else { hi };
+        let (w, h) = ((x1 - x0 + 1) as f64 * tile_m, (y1 - y0 + 1) as f64 * tile_m);
+        // Tiles are coarse: allow the limit plus the tile rounding on both sides.
+        let allowed = self.limits.max_extent_m + 2.0 * tile_m;
+        if w > allowed || h > allowed {
+            let far = if self.tiles.covers(tlo) { hi } else { lo };
             let p = self.geometry.cell_center(far);
             return Err(GridError::ExtentExceeded {
-                needed_m: w * tile_m,
-                needed_y_m: h * tile_m,
+                needed_m: w,
+                needed_y_m: h,
                 x_m: p.x,
                 y_m: p.y,
                 limit_m: self.limits.max_extent_m,
             });
         }
-        // Grow with some slack in the direction of growth, so a robot driving off the edge
-        // does not re-allocate the table on every scan.
-        if self.width > 0 {
-            let slack = 2;
-            if x0 < self.origin.x {
-                x0 -= slack;
-            }
-            if y0 < self.origin.y {
-                y0 -= slack;
-            }
-            if x1 > self.origin.x + self.width as i32 - 1 {
-                x1 += slack;
-            }
-            if y1 > self.origin.y + self.height as i32 - 1 {
-                y1 += slack;
-            }
-        }
-        let (nw, nh) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
-        let mut tiles = vec![None; nw * nh];
-        for ty in 0..self.height {
-            for tx in 0..self.width {
-                let gx = self.origin.x + tx as i32 - x0;
-                let gy = self.origin.y + ty as i32 - y0;
-                tiles[gy as usize * nw + gx as usize] = self.tiles[ty * self.width + tx].take();
-            }
-        }
-        self.origin = TileIndex { x: x0, y: y0 };
-        self.width = nw;
-        self.height = nh;
-        self.tiles = tiles;
+        self.tiles.grow_to_cover(tlo, thi, 2);
         Ok(())
     }
 
@@ -217,10 +167,9 @@ impl TiledGrid {
     /// (`Arc::make_mut`). The table must already cover `t`.
     #[inline]
     fn tile_mut(&mut self, t: TileIndex) -> &mut Tile {
-        let s = self
-            .slot(t)
-            .expect("tile_mut: ensure_covers was called for this region");
-        Arc::make_mut(self.tiles[s].get_or_insert_with(Default::default))
+        self.tiles
+            .get_mut(t)
+            .expect("tile_mut: ensure_covers was called for this region")
     }
 
     /// Applies a hit or a miss to one cell; returns whether its occupied state flipped.
@@ -321,17 +270,7 @@ impl TiledGrid {
 
     /// Iterates over the tiles that exist: `(index, tile)`.
     pub fn tiles(&self) -> impl Iterator<Item = (TileIndex, &Arc<Tile>)> + '_ {
-        self.tiles.iter().enumerate().filter_map(move |(s, t)| {
-            t.as_ref().map(|t| {
-                (
-                    TileIndex {
-                        x: self.origin.x + (s % self.width) as i32,
-                        y: self.origin.y + (s / self.width) as i32,
-                    },
-                    t,
-                )
-            })
-        })
+        self.tiles.iter()
     }
 
     /// Bounding box (inclusive) of the observed cells, or `None` for an empty map.
@@ -390,18 +329,17 @@ impl TiledGrid {
 
     /// Number of tiles that exist.
     pub fn tile_count(&self) -> usize {
-        self.tiles.iter().filter(|t| t.is_some()).count()
+        self.tiles.present().count()
     }
 
     /// Bytes this grid holds on its own: the table plus the tiles no other grid shares
     /// (a shared tile counts `1 / strong_count`).
     pub fn owned_bytes(&self) -> f64 {
-        let table = (self.tiles.len() * std::mem::size_of::<Option<Arc<Tile>>>()) as f64;
+        let table = (self.tiles.slot_count() * std::mem::size_of::<Option<Arc<Tile>>>()) as f64;
         table
             + self
                 .tiles
-                .iter()
-                .flatten()
+                .present()
                 .map(|t| Tile::BYTES as f64 / Arc::strong_count(t) as f64)
                 .sum::<f64>()
     }
@@ -501,7 +439,7 @@ mod tests {
             .unwrap_err();
         assert!(matches!(err, GridError::ExtentExceeded { .. }));
         assert!(err.to_string().contains("max_extent_m"));
-        assert!(g.tiles.len() < 10);
+        assert!(g.tiles.slot_count() < 10);
         let err = g
             .insert_scan(Point2::new(f64::NAN, 0.0), &[], &mut s)
             .unwrap_err();

@@ -1,0 +1,314 @@
+//! The scan matcher: hill climbing over the likelihood field, as GMapping's
+//! `ScanMatcher::optimize` does (Grisetti, Stachniss, Burgard 2007, sec. IV: the scan
+//! matcher computes the mode of the observation likelihood that the proposal is built on).
+
+use super::likelihood_field::LikelihoodField;
+use crate::geometry::Pose2;
+use serde::{Deserialize, Serialize};
+
+/// Settings of the hill-climbing matcher.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MatcherConfig {
+    /// First translational step, metres (GMapping `lstep`).
+    pub linear_step_m: f64,
+    /// First rotational step, radians (GMapping `astep`).
+    pub angular_step_rad: f64,
+    /// Number of step halvings before the climb stops (GMapping `iterations`).
+    pub iterations: u32,
+    /// A match scoring below this keeps the motion-model pose (GMapping `minimumScore`);
+    /// the score is the sum over matched beams of the field value, at most the beam count.
+    pub minimum_score: f64,
+    /// Log-likelihood of a beam whose endpoint lies where the field is zero (GMapping's
+    /// null likelihood over its likelihood sigma); also the floor for every beam.
+    pub unmatched_beam_log_likelihood: f64,
+    /// Use every (skip+1)-th beam for matching (GMapping `lskip`).
+    pub beam_skip: usize,
+}
+
+impl Default for MatcherConfig {
+    fn default() -> Self {
+        MatcherConfig {
+            linear_step_m: 0.05,
+            angular_step_rad: 0.05,
+            iterations: 5,
+            minimum_score: 0.0,
+            unmatched_beam_log_likelihood: -6.0,
+            beam_skip: 0,
+        }
+    }
+}
+
+impl MatcherConfig {
+    /// Checks the ranges; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.linear_step_m.is_finite()
+            && self.linear_step_m > 0.0
+            && self.linear_step_m <= 5.0)
+        {
+            return Err(format!(
+                "linear_step_m is {}, must lie in (0, 5]",
+                self.linear_step_m
+            ));
+        }
+        if !(self.angular_step_rad.is_finite()
+            && self.angular_step_rad > 0.0
+            && self.angular_step_rad <= 1.0)
+        {
+            return Err(format!(
+                "angular_step_rad is {}, must lie in (0, 1]",
+                self.angular_step_rad
+            ));
+        }
+        if self.iterations > 30 {
+            return Err(format!(
+                "iterations is {}, must lie in [0, 30]",
+                self.iterations
+            ));
+        }
+        if !self.minimum_score.is_finite() || self.minimum_score < 0.0 {
+            return Err(format!(
+                "minimum_score is {}, must be >= 0",
+                self.minimum_score
+            ));
+        }
+        if !(self.unmatched_beam_log_likelihood.is_finite()
+            && self.unmatched_beam_log_likelihood < 0.0)
+        {
+            return Err(format!(
+                "unmatched_beam_log_likelihood is {}, must be < 0",
+                self.unmatched_beam_log_likelihood
+            ));
+        }
+        if self.beam_skip > 100 {
+            return Err(format!(
+                "beam_skip is {}, must lie in [0, 100]",
+                self.beam_skip
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What one match found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchResult {
+    /// The matched pose (the start pose when the match was refused).
+    pub pose: Pose2,
+    /// Score at `pose`.
+    pub score: f64,
+    /// Whether the score reached `minimum_score` (otherwise `pose` is the start pose).
+    pub accepted: bool,
+    /// Number of score evaluations the climb made.
+    pub evaluations: u32,
+}
+
+/// Transform of a robot pose into cell units, for the inner loop.
+#[derive(Clone, Copy)]
+struct CellTransform {
+    c: f32,
+    s: f32,
+    tx: f32,
+    ty: f32,
+}
+
+impl CellTransform {
+    #[inline]
+    fn new(field: &LikelihoodField, pose: Pose2) -> Self {
+        let k = field.geometry().cells_per_m();
+        let (s, c) = pose.theta.sin_cos();
+        CellTransform {
+            c: (c * k) as f32,
+            s: (s * k) as f32,
+            tx: (pose.x * k) as f32,
+            ty: (pose.y * k) as f32,
+        }
+    }
+
+    #[inline]
+    fn apply(&self, p: [f32; 2]) -> (f32, f32) {
+        (
+            self.tx + self.c * p[0] - self.s * p[1],
+            self.ty + self.s * p[0] + self.c * p[1],
+        )
+    }
+}
+
+/// Sum over the endpoints `hits` (robot frame) of the field value at `pose`.
+#[inline]
+pub fn scan_score(field: &LikelihoodField, pose: Pose2, hits: &[[f32; 2]]) -> f64 {
+    let t = CellTransform::new(field, pose);
+    let mut sum = 0.0f32;
+    for &p in hits {
+        let (x, y) = t.apply(p);
+        sum += field.sample(x, y);
+    }
+    sum as f64
+}
+
+/// Log-likelihood of the endpoints `hits` at `pose`: the sum over beams of the log of the
+/// field value, each beam floored at `unmatched_beam_log_likelihood`.
+pub fn scan_log_likelihood(
+    field: &LikelihoodField,
+    pose: Pose2,
+    hits: &[[f32; 2]],
+    unmatched_beam_log_likelihood: f64,
+) -> f64 {
+    let t = CellTransform::new(field, pose);
+    let floor = unmatched_beam_log_likelihood as f32;
+    let floor_value = floor.exp();
+    let mut sum = 0.0f64;
+    for &p in hits {
+        let (x, y) = t.apply(p);
+        let v = field.sample(x, y);
+        sum += if v > floor_value { v.ln() } else { floor } as f64;
+    }
+    sum
+}
+
+/// Hill climbing from `start`: try the six moves ±x, ±y (world frame) and ±θ, take the best
+/// improving one, halve both steps when none improves, stop after `iterations` halvings.
+pub fn hill_climb(
+    field: &LikelihoodField,
+    start: Pose2,
+    hits: &[[f32; 2]],
+    cfg: &MatcherConfig,
+) -> MatchResult {
+    const MAX_EVALUATIONS: u32 = 2000;
+    let mut best = start;
+    let mut best_score = scan_score(field, start, hits);
+    let mut evaluations = 1;
+    let (mut ls, mut as_) = (cfg.linear_step_m, cfg.angular_step_rad);
+    let mut halvings = 0;
+    while halvings <= cfg.iterations && evaluations < MAX_EVALUATIONS {
+        let moves = [
+            Pose2::new(best.x + ls, best.y, best.theta),
+            Pose2::new(best.x - ls, best.y, best.theta),
+            Pose2::new(best.x, best.y + ls, best.theta),
+            Pose2::new(best.x, best.y - ls, best.theta),
+            Pose2::new(best.x, best.y, best.theta + as_),
+            Pose2::new(best.x, best.y, best.theta - as_),
+        ];
+        let mut round_best = best;
+        let mut round_score = best_score;
+        for m in moves {
+            let sc = scan_score(field, m, hits);
+            evaluations += 1;
+            if sc > round_score {
+                round_score = sc;
+                round_best = m;
+            }
+        }
+        if round_score > best_score {
+            best = round_best;
+            best_score = round_score;
+        } else {
+            ls *= 0.5;
+            as_ *= 0.5;
+            halvings += 1;
+        }
+    }
+    let accepted = best_score >= cfg.minimum_score && !hits.is_empty();
+    MatchResult {
+        pose: if accepted { best } else { start },
+        score: best_score,
+        accepted,
+        evaluations,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::likelihood_field::FieldConfig;
+    use super::*;
+    use crate::geometry::Point2;
+    use crate::grid::{GridGeometry, LogOddsConfig, MapLimits, TiledGrid};
+    use rand::{Rng, SeedableRng};
+
+    /// A room with a few features: walls of a 6 m × 4 m box, a pillar and a niche.
+    fn room() -> (TiledGrid, Vec<[f32; 2]>) {
+        let geo = GridGeometry::new(0.05).unwrap();
+        let mut g = TiledGrid::new(geo, &LogOddsConfig::default(), MapLimits::default());
+        let mut pts = Vec::new();
+        let mut wall = |a: Point2, b: Point2| {
+            let n = ((b.x - a.x).hypot(b.y - a.y) / 0.025) as usize;
+            for i in 0..=n {
+                let t = i as f64 / n as f64;
+                // Walls through cell centres (+half a cell), so that the true pose is the
+                // field's peak and not half a cell off it.
+                let p = Point2::new(a.x + (b.x - a.x) * t + 0.025, a.y + (b.y - a.y) * t + 0.025);
+                pts.push(p);
+            }
+        };
+        wall(Point2::new(-3.0, -2.0), Point2::new(3.0, -2.0));
+        wall(Point2::new(3.0, -2.0), Point2::new(3.0, 2.0));
+        wall(Point2::new(3.0, 2.0), Point2::new(-3.0, 2.0));
+        wall(Point2::new(-3.0, 2.0), Point2::new(-3.0, -2.0));
+        wall(Point2::new(1.0, 0.5), Point2::new(1.3, 0.5));
+        wall(Point2::new(1.3, 0.5), Point2::new(1.3, 0.8));
+        wall(Point2::new(-1.0, 2.0), Point2::new(-1.0, 1.5));
+        wall(Point2::new(-1.0, 1.5), Point2::new(-0.5, 1.5));
+        for p in &pts {
+            let c = geo.cell_of(*p);
+            while !g.is_occupied(c) {
+                g.update_cell(c, true).unwrap();
+            }
+        }
+        // The "scan": the same wall points seen from the origin, every 4th point.
+        let hits = pts
+            .iter()
+            .step_by(4)
+            .map(|p| [p.x as f32, p.y as f32])
+            .collect();
+        (g, hits)
+    }
+
+    #[test]
+    fn matcher_recovers_random_offsets_of_a_few_cells_and_degrees() {
+        let (g, hits) = room();
+        let field = LikelihoodField::from_grid(&g, &FieldConfig::default());
+        let cfg = MatcherConfig::default();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(42);
+        for _ in 0..50 {
+            let start = Pose2::new(
+                rng.gen_range(-0.1..0.1),
+                rng.gen_range(-0.1..0.1),
+                rng.gen_range(-3.0f64..3.0).to_radians(),
+            );
+            let m = hill_climb(&field, start, &hits, &cfg);
+            assert!(m.accepted);
+            assert!(
+                m.pose.translation_norm() < 0.02 && m.pose.theta.abs() < 0.5f64.to_radians(),
+                "from {start:?} the matcher ended at {:?}",
+                m.pose
+            );
+        }
+    }
+
+    #[test]
+    fn score_is_highest_at_the_true_pose() {
+        let (g, hits) = room();
+        let field = LikelihoodField::from_grid(&g, &FieldConfig::default());
+        let at_truth = scan_score(&field, Pose2::IDENTITY, &hits);
+        let off = scan_score(&field, Pose2::new(0.04, 0.0, 0.0), &hits);
+        assert!(at_truth > off);
+        let ll_truth = scan_log_likelihood(&field, Pose2::IDENTITY, &hits, -6.0);
+        let ll_off = scan_log_likelihood(&field, Pose2::new(0.0, 0.0, 0.1), &hits, -6.0);
+        assert!(ll_truth > ll_off);
+        assert!(ll_off >= -6.0 * hits.len() as f64);
+    }
+
+    #[test]
+    fn match_below_minimum_score_keeps_the_start_pose() {
+        let (g, hits) = room();
+        let field = LikelihoodField::from_grid(&g, &FieldConfig::default());
+        let cfg = MatcherConfig {
+            minimum_score: 1.0e6,
+            ..Default::default()
+        };
+        let start = Pose2::new(0.05, 0.0, 0.0);
+        let m = hill_climb(&field, start, &hits, &cfg);
+        assert!(!m.accepted);
+        assert_eq!(m.pose, start);
+    }
+}

@@ -1,0 +1,398 @@
+//! The likelihood field of a particle's map: for every cell, how plausible a beam endpoint
+//! is there — a Gaussian of the distance to the nearest occupied cell, cut off at a few
+//! sigma (Thrun, Burgard, Fox, *Probabilistic Robotics*, 2005, sec. 6.4).
+//!
+//! The field is kept exactly equal to what it would be if computed from scratch from the
+//! grid: after each insertion, [`LikelihoodField::update`] stamps the kernel of every cell
+//! that became occupied and recomputes the window around every cell that stopped being
+//! occupied, across tile borders. It is stored in tiles behind `Arc` like the grid, so a
+//! resampled particle shares its parent's field.
+
+use crate::grid::{
+    CellIndex, GridGeometry, TileIndex, TileTable, TiledGrid, TILE_CELLS, TILE_SIZE,
+};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Shape of the likelihood field.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FieldConfig {
+    /// Standard deviation of the Gaussian around an occupied cell, metres.
+    pub sigma_m: f64,
+    /// Cut-off distance of the Gaussian, in multiples of `sigma_m`.
+    pub cutoff_sigmas: f64,
+}
+
+impl Default for FieldConfig {
+    fn default() -> Self {
+        FieldConfig {
+            sigma_m: 0.05,
+            cutoff_sigmas: 3.0,
+        }
+    }
+}
+
+impl FieldConfig {
+    /// Checks the ranges; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.sigma_m.is_finite() && self.sigma_m > 0.0) {
+            return Err(format!("sigma_m is {}, must be > 0", self.sigma_m));
+        }
+        if !(self.cutoff_sigmas.is_finite()
+            && self.cutoff_sigmas >= 1.0
+            && self.cutoff_sigmas <= 10.0)
+        {
+            return Err(format!(
+                "cutoff_sigmas is {}, must lie in [1, 10]",
+                self.cutoff_sigmas
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One tile of field values in [0, 1].
+#[derive(Clone)]
+pub struct FieldTile(Box<[f32; TILE_CELLS]>);
+
+impl Default for FieldTile {
+    fn default() -> Self {
+        FieldTile(Box::new([0.0; TILE_CELLS]))
+    }
+}
+
+/// The likelihood field of one grid.
+#[derive(Clone)]
+pub struct LikelihoodField {
+    geometry: GridGeometry,
+    radius: i32,
+    /// `(2r+1)²` kernel values, row-major, centre at `(r, r)`.
+    kernel: Arc<[f32]>,
+    tiles: TileTable<FieldTile>,
+}
+
+impl std::fmt::Debug for LikelihoodField {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LikelihoodField")
+            .field("radius_cells", &self.radius)
+            .field("tiles", &self.tiles.present().count())
+            .finish()
+    }
+}
+
+impl LikelihoodField {
+    /// An empty field (no occupied cells) for grids of `geometry`.
+    pub fn new(geometry: GridGeometry, cfg: &FieldConfig) -> Self {
+        let res = geometry.resolution_m();
+        let radius = ((cfg.sigma_m * cfg.cutoff_sigmas / res).ceil() as i32).clamp(1, 32);
+        let cutoff2 = (cfg.sigma_m * cfg.cutoff_sigmas).powi(2);
+        let side = (2 * radius + 1) as usize;
+        let mut kernel = vec![0.0f32; side * side];
+        for dy in -radius..=radius {
+            for dx in -radius..=radius {
+                let d2 = ((dx * dx + dy * dy) as f64) * res * res;
+                let v = if d2 <= cutoff2 {
+                    (-d2 / (2.0 * cfg.sigma_m * cfg.sigma_m)).exp() as f32
+                } else {
+                    0.0
+                };
+                kernel[(dy + radius) as usize * side + (dx + radius) as usize] = v;
+            }
+        }
+        LikelihoodField {
+            geometry,
+            radius,
+            kernel: kernel.into(),
+            tiles: TileTable::default(),
+        }
+    }
+
+    /// The field of `grid`, computed from scratch.
+    pub fn from_grid(grid: &TiledGrid, cfg: &FieldConfig) -> Self {
+        let mut f = LikelihoodField::new(*grid.geometry(), cfg);
+        let occupied: Vec<CellIndex> = grid
+            .tiles()
+            .filter(|(_, t)| t.occupied_count() > 0)
+            .flat_map(|(ti, t)| {
+                (0..TILE_CELLS)
+                    .filter(|&o| crate::grid::is_occupied(t.log_odds(o)))
+                    .map(move |o| ti.cell(o % TILE_SIZE, o / TILE_SIZE))
+            })
+            .collect();
+        for c in occupied {
+            f.stamp(c);
+        }
+        f
+    }
+
+    /// Cut-off radius in cells.
+    pub fn radius_cells(&self) -> i32 {
+        self.radius
+    }
+
+    /// The grid geometry the field is defined on.
+    pub fn geometry(&self) -> &GridGeometry {
+        &self.geometry
+    }
+
+    #[inline]
+    fn kernel_at(&self, dx: i32, dy: i32) -> f32 {
+        let side = 2 * self.radius + 1;
+        self.kernel[((dy + self.radius) * side + dx + self.radius) as usize]
+    }
+
+    fn cover(&mut self, lo: CellIndex, hi: CellIndex) {
+        self.tiles.grow_to_cover(lo.tile(), hi.tile(), 2);
+    }
+
+    #[inline]
+    fn set_max(&mut self, c: CellIndex, v: f32) {
+        if let Some(t) = self.tiles.get_mut(c.tile()) {
+            let cell = &mut t.0[c.offset_in_tile()];
+            if v > *cell {
+                *cell = v;
+            }
+        }
+    }
+
+    /// Adds the kernel of an occupied cell `c`.
+    fn stamp(&mut self, c: CellIndex) {
+        let r = self.radius;
+        self.cover(
+            CellIndex::new(c.x - r, c.y - r),
+            CellIndex::new(c.x + r, c.y + r),
+        );
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let v = self.kernel_at(dx, dy);
+                if v > 0.0 {
+                    self.set_max(CellIndex::new(c.x + dx, c.y + dy), v);
+                }
+            }
+        }
+    }
+
+    /// Recomputes every value within the radius of `c` from the grid.
+    fn recompute_around(&mut self, grid: &TiledGrid, c: CellIndex, occ: &mut Vec<bool>) {
+        let r = self.radius;
+        let w = 4 * r + 1;
+        occ.clear();
+        occ.resize((w * w) as usize, false);
+        let mut any = false;
+        for y in 0..w {
+            for x in 0..w {
+                let o = grid.is_occupied(CellIndex::new(c.x - 2 * r + x, c.y - 2 * r + y));
+                occ[(y * w + x) as usize] = o;
+                any |= o;
+            }
+        }
+        for qy in -r..=r {
+            for qx in -r..=r {
+                let q = CellIndex::new(c.x + qx, c.y + qy);
+                let mut best = 0.0f32;
+                if any {
+                    for dy in -r..=r {
+                        let row = (qy + r + dy + r) * w;
+                        for dx in -r..=r {
+                            if occ[(row + qx + r + dx + r) as usize] {
+                                best = best.max(self.kernel_at(dx, dy));
+                            }
+                        }
+                    }
+                }
+                if let Some(t) = self.tiles.get(q.tile()) {
+                    if t.0[q.offset_in_tile()] != best {
+                        if let Some(t) = self.tiles.get_mut(q.tile()) {
+                            t.0[q.offset_in_tile()] = best;
+                        }
+                    }
+                } else if best > 0.0 {
+                    self.cover(q, q);
+                    self.set_max(q, best);
+                }
+            }
+        }
+    }
+
+    /// Brings the field up to date after the cells `flipped` changed their occupied state
+    /// in `grid` (as reported by [`TiledGrid::insert_scan`]).
+    pub fn update(&mut self, grid: &TiledGrid, flipped: &[CellIndex]) {
+        let mut occ = Vec::new();
+        for &c in flipped {
+            if grid.is_occupied(c) {
+                self.stamp(c);
+            }
+        }
+        for &c in flipped {
+            if !grid.is_occupied(c) {
+                self.recompute_around(grid, c, &mut occ);
+            }
+        }
+    }
+
+    /// Field value of one cell.
+    #[inline]
+    pub fn value(&self, c: CellIndex) -> f32 {
+        self.tiles
+            .get(c.tile())
+            .map_or(0.0, |t| t.0[c.offset_in_tile()])
+    }
+
+    /// The field at a point given in cell units (`x / resolution`), bilinearly
+    /// interpolated between cell centres.
+    #[inline]
+    pub fn sample(&self, x_cells: f32, y_cells: f32) -> f32 {
+        let u = x_cells - 0.5;
+        let v = y_cells - 0.5;
+        let (fu, fv) = (u.floor(), v.floor());
+        let (ax, ay) = (u - fu, v - fv);
+        let c = CellIndex::new(fu as i32, fv as i32);
+        let o = c.offset_in_tile();
+        let (v00, v10, v01, v11);
+        if (o % TILE_SIZE) < TILE_SIZE - 1 && o < TILE_CELLS - TILE_SIZE {
+            // All four cells lie in one tile.
+            match self.tiles.get(c.tile()) {
+                None => return 0.0,
+                Some(t) => {
+                    v00 = t.0[o];
+                    v10 = t.0[o + 1];
+                    v01 = t.0[o + TILE_SIZE];
+                    v11 = t.0[o + TILE_SIZE + 1];
+                }
+            }
+        } else {
+            v00 = self.value(c);
+            v10 = self.value(CellIndex::new(c.x + 1, c.y));
+            v01 = self.value(CellIndex::new(c.x, c.y + 1));
+            v11 = self.value(CellIndex::new(c.x + 1, c.y + 1));
+        }
+        let bottom = v00 + (v10 - v00) * ax;
+        let top = v01 + (v11 - v01) * ax;
+        bottom + (top - bottom) * ay
+    }
+
+    /// Number of field tiles that exist.
+    pub fn tile_count(&self) -> usize {
+        self.tiles.present().count()
+    }
+
+    /// Bytes this field holds on its own (shared tiles count `1 / strong_count`).
+    pub fn owned_bytes(&self) -> f64 {
+        (self.tiles.slot_count() * 8) as f64
+            + self
+                .tiles
+                .present()
+                .map(|t| (TILE_CELLS * 4) as f64 / Arc::strong_count(t) as f64)
+                .sum::<f64>()
+    }
+
+    /// Tile indices present (for tests of sharing).
+    pub fn has_tile(&self, t: TileIndex) -> bool {
+        self.tiles.get(t).is_some()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Point2;
+    use crate::grid::{InsertScratch, LogOddsConfig, MapLimits, WorldBeam};
+    use rand::{Rng, SeedableRng};
+
+    fn grid() -> TiledGrid {
+        TiledGrid::new(
+            GridGeometry::new(0.05).unwrap(),
+            &LogOddsConfig::default(),
+            MapLimits::default(),
+        )
+    }
+
+    fn assert_same_field(a: &LikelihoodField, b: &LikelihoodField, lo: CellIndex, hi: CellIndex) {
+        for y in lo.y..=hi.y {
+            for x in lo.x..=hi.x {
+                let c = CellIndex::new(x, y);
+                assert_eq!(a.value(c), b.value(c), "field differs at {c:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn field_peaks_on_occupied_cells_and_vanishes_past_the_cutoff() {
+        let mut g = grid();
+        g.update_cell(CellIndex::new(0, 0), true).unwrap();
+        let f = LikelihoodField::from_grid(&g, &FieldConfig::default());
+        assert_eq!(f.value(CellIndex::new(0, 0)), 1.0);
+        assert!(f.value(CellIndex::new(1, 0)) < 1.0 && f.value(CellIndex::new(1, 0)) > 0.5);
+        assert_eq!(f.value(CellIndex::new(4, 0)), 0.0);
+        // Bilinear: at a cell centre the sample is the cell's value; between two cells it is
+        // their mean.
+        assert!((f.sample(0.5, 0.5) - 1.0).abs() < 1e-6);
+        let mid = f.sample(1.0, 0.5);
+        assert!((mid - (1.0 + f.value(CellIndex::new(1, 0))) / 2.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn incremental_field_equals_field_from_scratch_across_tile_borders() {
+        // Random scans from positions near a tile corner (cells 64, 64 and 0, 0) so that
+        // flips happen on both sides of tile borders, including flips back to free.
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+        let cfg = FieldConfig::default();
+        let mut g = grid();
+        let mut f = LikelihoodField::new(*g.geometry(), &cfg);
+        let mut s = InsertScratch::default();
+        for step in 0..60 {
+            let origin = Point2::new(rng.gen_range(2.9..3.5), rng.gen_range(-0.3..0.3));
+            let beams: Vec<WorldBeam> = (0..40)
+                .map(|_| WorldBeam {
+                    end: Point2::new(rng.gen_range(0.0..6.5), rng.gen_range(-3.3..3.3)),
+                    hit: rng.gen_bool(0.8),
+                })
+                .collect();
+            g.insert_scan(origin, &beams, &mut s).unwrap();
+            f.update(&g, &s.flipped);
+            if step % 10 == 9 {
+                let fresh = LikelihoodField::from_grid(&g, &cfg);
+                assert_same_field(
+                    &f,
+                    &fresh,
+                    CellIndex::new(-10, -80),
+                    CellIndex::new(140, 80),
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_cell_that_stops_being_occupied_leaves_the_field_on_the_other_tile_too() {
+        let cfg = FieldConfig::default();
+        let mut g = grid();
+        let wall = CellIndex::new(63, 10); // last column of tile 0; its kernel reaches tile 1
+        g.update_cell(wall, true).unwrap();
+        let mut f = LikelihoodField::from_grid(&g, &cfg);
+        assert!(f.value(CellIndex::new(64, 10)) > 0.5);
+        let mut flipped = Vec::new();
+        while g.is_occupied(wall) {
+            if g.update_cell(wall, false).unwrap() {
+                flipped.push(wall);
+            }
+        }
+        f.update(&g, &flipped);
+        assert_eq!(f.value(CellIndex::new(64, 10)), 0.0);
+        assert_eq!(f.value(wall), 0.0);
+    }
+
+    #[test]
+    fn cloned_field_is_not_changed_by_its_siblings_update() {
+        let cfg = FieldConfig::default();
+        let mut g = grid();
+        g.update_cell(CellIndex::new(5, 5), true).unwrap();
+        let f = LikelihoodField::from_grid(&g, &cfg);
+        let mut f2 = f.clone();
+        let mut g2 = g.clone();
+        g2.update_cell(CellIndex::new(20, 5), true).unwrap();
+        f2.update(&g2, &[CellIndex::new(20, 5)]);
+        assert_eq!(f.value(CellIndex::new(20, 5)), 0.0);
+        assert_eq!(f2.value(CellIndex::new(20, 5)), 1.0);
+    }
+}
