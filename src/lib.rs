@@ -6,6 +6,7 @@
 
 pub mod eval;
 pub mod export;
+pub mod filter;
 pub mod geometry;
 pub mod grid;
 pub mod log;

@@ -287,7 +287,19 @@ impl LikelihoodField {
                 .sum::<f64>()
     }
 
-    /// Tile indices present (for tests of sharing).
+    /// Bytes of the field tiles not yet in `seen` (which collects tile addresses), so that
+    /// a set of fields can be measured with each shared tile counted once.
+    pub fn unique_bytes(&self, seen: &mut std::collections::HashSet<usize>) -> u64 {
+        let mut b = 0;
+        for t in self.tiles.present() {
+            if seen.insert(Arc::as_ptr(t) as usize) {
+                b += (TILE_CELLS * 4) as u64;
+            }
+        }
+        b
+    }
+
+    /// Whether a field tile exists at `t`.
     pub fn has_tile(&self, t: TileIndex) -> bool {
         self.tiles.get(t).is_some()
     }

@@ -1,0 +1,189 @@
+//! The mapper's configuration: one struct per component, nested in [`MapperConfig`].
+//! `Default` gives the documented defaults (GMapping's, as slam_gmapping sets them, where
+//! GMapping has the parameter).
+
+use super::motion_model::MotionModelConfig;
+use crate::grid::{LogOddsConfig, MapLimits};
+use crate::matching::{FieldConfig, MatcherConfig};
+use serde::{Deserialize, Serialize};
+
+/// Everything the particle filter needs to know.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapperConfig {
+    /// Number of particles (GMapping `particles`).
+    pub particles: usize,
+    /// Seed of all randomness; the same seed gives the same result for any thread count.
+    pub seed: u64,
+    /// Cell size of the particles' maps used for matching, metres (GMapping `delta`).
+    pub resolution_m: f64,
+    /// Returns beyond this are cut to it and only clear free space, metres
+    /// (GMapping `maxUrange`).
+    pub max_usable_range_m: f64,
+    /// A scan is processed after the robot travelled this far since the last processed
+    /// scan, metres (GMapping `linearUpdate`).
+    pub linear_update_m: f64,
+    /// ... or turned this much, radians (GMapping `angularUpdate`).
+    pub angular_update_rad: f64,
+    /// Resample when Neff drops below this fraction of the particle count
+    /// (GMapping `resampleThreshold`).
+    pub resample_threshold: f64,
+    /// Smoothing of the weights: log-likelihoods are divided by `ogain · N` before
+    /// normalising (GMapping `ogain`).
+    pub ogain: f64,
+    /// An odometry step longer than this between two scans is taken as a glitch and
+    /// replaced by no motion (counted in the statistics), metres.
+    pub max_odometry_step_m: f64,
+    /// Odometry motion model.
+    pub motion: MotionModelConfig,
+    /// Scan matcher.
+    pub matcher: MatcherConfig,
+    /// Likelihood field.
+    pub field: FieldConfig,
+    /// Occupancy update.
+    pub sensor: LogOddsConfig,
+    /// Map size limits.
+    pub limits: MapLimits,
+    /// Refinement of every scan's pose against the final map.
+    pub refine: RefineConfig,
+}
+
+/// Refinement of the final trajectory: every scan (processed or not) is matched against
+/// the best particle's final map, starting from its odometry-composed pose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RefineConfig {
+    /// Whether to refine at all (off gives GMapping's behaviour).
+    pub enabled: bool,
+    /// Number of passes; each later pass matches against the map rendered from the
+    /// previous pass's poses.
+    pub passes: u32,
+}
+
+impl Default for RefineConfig {
+    fn default() -> Self {
+        RefineConfig {
+            enabled: true,
+            passes: 1,
+        }
+    }
+}
+
+impl Default for MapperConfig {
+    fn default() -> Self {
+        MapperConfig {
+            particles: 30,
+            seed: 0,
+            resolution_m: 0.05,
+            max_usable_range_m: 80.0,
+            linear_update_m: 1.0,
+            angular_update_rad: 0.5,
+            resample_threshold: 0.5,
+            ogain: 3.0,
+            max_odometry_step_m: 5.0,
+            motion: MotionModelConfig::default(),
+            matcher: MatcherConfig::default(),
+            field: FieldConfig::default(),
+            sensor: LogOddsConfig::default(),
+            limits: MapLimits::default(),
+            refine: RefineConfig::default(),
+        }
+    }
+}
+
+/// A configuration value outside its allowed range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid configuration: {0}")]
+pub struct ConfigError(pub String);
+
+impl MapperConfig {
+    /// Checks every value; the error names the config key and the allowed range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let e = |s: String| Err(ConfigError(s));
+        if self.particles == 0 || self.particles > 10_000 {
+            return e(format!(
+                "particles is {}, must lie in [1, 10000]",
+                self.particles
+            ));
+        }
+        let pos = |name: &str, v: f64, hi: f64| -> Result<(), ConfigError> {
+            if v.is_finite() && v > 0.0 && v <= hi {
+                Ok(())
+            } else {
+                Err(ConfigError(format!("{name} is {v}, must lie in (0, {hi}]")))
+            }
+        };
+        pos("resolution_m", self.resolution_m, 10.0)?;
+        pos("max_usable_range_m", self.max_usable_range_m, 1000.0)?;
+        pos("linear_update_m", self.linear_update_m, 1000.0)?;
+        pos("angular_update_rad", self.angular_update_rad, 100.0)?;
+        pos("resample_threshold", self.resample_threshold, 1.0)?;
+        pos("ogain", self.ogain, 1.0e6)?;
+        pos("max_odometry_step_m", self.max_odometry_step_m, 1.0e6)?;
+        pos("limits.max_extent_m", self.limits.max_extent_m, 1.0e6)?;
+        if self.refine.passes > 10 {
+            return e(format!(
+                "refine.passes is {}, must lie in [0, 10]",
+                self.refine.passes
+            ));
+        }
+        self.motion.validate().map_err(ConfigError)?;
+        self.matcher
+            .validate()
+            .map_err(|m| ConfigError(format!("matcher.{m}")))?;
+        self.field
+            .validate()
+            .map_err(|m| ConfigError(format!("field.{m}")))?;
+        self.sensor
+            .validate()
+            .map_err(|m| ConfigError(format!("sensor.{m}")))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_bad_values_are_named() {
+        assert!(MapperConfig::default().validate().is_ok());
+        let c = MapperConfig {
+            particles: 0,
+            ..Default::default()
+        };
+        assert!(c.validate().unwrap_err().to_string().contains("particles"));
+        let c = MapperConfig {
+            resample_threshold: 1.5,
+            ..Default::default()
+        };
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("resample_threshold is 1.5, must lie in (0, 1]"));
+        let c = MapperConfig {
+            resolution_m: -0.05,
+            ..Default::default()
+        };
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("resolution_m"));
+    }
+
+    #[test]
+    fn config_round_trips_through_toml_and_rejects_unknown_keys() {
+        let c = MapperConfig::default();
+        let text = toml::to_string(&c).unwrap();
+        assert!(text.contains("str = 0.1"), "GMapping's name kept: {text}");
+        let back: MapperConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, c);
+        let partial: MapperConfig =
+            toml::from_str("particles = 5\n[matcher]\niterations = 3\n").unwrap();
+        assert_eq!(partial.particles, 5);
+        assert_eq!(partial.matcher.iterations, 3);
+        assert!(toml::from_str::<MapperConfig>("particle = 5\n").is_err());
+    }
+}

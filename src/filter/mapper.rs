@@ -1,0 +1,356 @@
+//! The per-scan step of the Rao-Blackwellized particle filter (Grisetti, Stachniss,
+//! Burgard, "Improved Techniques for Grid Mapping with Rao-Blackwellized Particle
+//! Filters", IEEE T-RO 23(1), 2007 — cited below as G07).
+
+use super::config::{ConfigError, MapperConfig};
+use super::motion_model::MotionModelConfig;
+use super::particle::Particle;
+use super::resampling::{low_variance_resample, neff, normalized_weights};
+use super::trajectory::Trajectory;
+use crate::geometry::Pose2;
+use crate::grid::{GridError, GridGeometry, InsertScratch, TiledGrid, WorldBeam};
+use crate::log::Scan;
+use crate::matching::{hill_climb, scan_log_likelihood, LikelihoodField, PreparedScan};
+use rand::{Rng, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::HashSet;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Errors of the mapping step.
+#[derive(Debug, thiserror::Error)]
+pub enum MapperError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A scan could not be inserted into a map.
+    #[error("scan {scan_index} (log line {line}): {source}")]
+    Grid {
+        /// Index of the scan in the log (0-based).
+        scan_index: usize,
+        /// Line of the scan in the log.
+        line: u64,
+        /// What the grid said.
+        source: GridError,
+    },
+    /// A scan's odometry is not finite.
+    #[error("scan {scan_index} (log line {line}): odometry pose is not finite")]
+    BadOdometry {
+        /// Index of the scan in the log (0-based).
+        scan_index: usize,
+        /// Line of the scan in the log.
+        line: u64,
+    },
+}
+
+/// What happened at one processed scan.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct StepStats {
+    /// Index of the scan in the log (0-based).
+    pub scan_index: usize,
+    /// Its ipc timestamp, s.
+    pub timestamp_s: f64,
+    /// Effective sample size after weighting.
+    pub neff: f64,
+    /// Whether the particles were resampled.
+    pub resampled: bool,
+    /// Normalised weight of the best particle.
+    pub best_weight: f64,
+    /// Mean match score over the particles.
+    pub mean_score: f64,
+    /// Share of particles whose match was accepted.
+    pub accepted_share: f64,
+    /// Bytes held by all particles' maps and fields together, each shared tile counted
+    /// once.
+    pub map_bytes: u64,
+    /// Wall time of the step, seconds.
+    pub time_s: f64,
+}
+
+/// The particle filter. Feed it every scan of a log in order with [`Mapper::process`].
+pub struct Mapper {
+    cfg: MapperConfig,
+    particles: Vec<Particle>,
+    scratch: Vec<InsertScratch>,
+    last_odometry: Option<Pose2>,
+    moved_m: f64,
+    turned_rad: f64,
+    scans_seen: usize,
+    stats: Vec<StepStats>,
+    odometry_glitches: usize,
+}
+
+/// The random stream of particle `slot` at scan `step`, derived from the seed alone, so
+/// that the result does not depend on the order particles are processed in.
+fn stream(seed: u64, step: usize, slot: usize) -> Pcg64Mcg {
+    // SplitMix64 finaliser over the three inputs (Steele, Lea, Flood 2014).
+    let mut z = seed
+        ^ (step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (slot as u64)
+            .wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+            .rotate_left(31);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    Pcg64Mcg::seed_from_u64(z ^ (z >> 31))
+}
+
+impl Mapper {
+    /// A mapper with a validated configuration.
+    pub fn new(cfg: MapperConfig) -> Result<Self, MapperError> {
+        cfg.validate()?;
+        Ok(Mapper {
+            scratch: vec![InsertScratch::default(); cfg.particles],
+            cfg,
+            particles: Vec::new(),
+            last_odometry: None,
+            moved_m: 0.0,
+            turned_rad: 0.0,
+            scans_seen: 0,
+            stats: Vec::new(),
+            odometry_glitches: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &MapperConfig {
+        &self.cfg
+    }
+
+    /// The particles.
+    pub fn particles(&self) -> &[Particle] {
+        &self.particles
+    }
+
+    /// Statistics of the processed scans so far.
+    pub fn stats(&self) -> &[StepStats] {
+        &self.stats
+    }
+
+    /// Number of odometry steps replaced by no motion (longer than `max_odometry_step_m`).
+    pub fn odometry_glitches(&self) -> usize {
+        self.odometry_glitches
+    }
+
+    /// Number of scans given to [`Mapper::process`] so far.
+    pub fn scans_seen(&self) -> usize {
+        self.scans_seen
+    }
+
+    /// Index of the best particle: highest accumulated log-weight (first on ties).
+    pub fn best_index(&self) -> usize {
+        let mut best = 0;
+        for (i, p) in self.particles.iter().enumerate() {
+            if p.accumulated_log_weight > self.particles[best].accumulated_log_weight {
+                best = i;
+            }
+        }
+        best
+    }
+
+    /// The best particle, if any scan was processed.
+    pub fn best(&self) -> Option<&Particle> {
+        self.particles.get(self.best_index())
+    }
+
+    /// Takes the best particle out of the mapper.
+    pub fn into_best(mut self) -> Option<Particle> {
+        let i = self.best_index();
+        (i < self.particles.len()).then(|| self.particles.swap_remove(i))
+    }
+
+    /// One scan: motion update always; match, weight, insert and maybe resample when the
+    /// robot moved enough since the last processed scan. Returns the step's statistics for
+    /// processed scans.
+    pub fn process(&mut self, scan: &Scan) -> Result<Option<StepStats>, MapperError> {
+        let k = self.scans_seen;
+        self.scans_seen += 1;
+        if !scan.odometry.is_finite() || !scan.laser_offset.is_finite() {
+            return Err(MapperError::BadOdometry {
+                scan_index: k,
+                line: scan.line,
+            });
+        }
+        let Some(last) = self.last_odometry else {
+            self.last_odometry = Some(scan.odometry);
+            return self.initialise(k, scan).map(Some);
+        };
+        self.last_odometry = Some(scan.odometry);
+        let mut step = last.between(scan.odometry);
+        if step.translation_norm() > self.cfg.max_odometry_step_m {
+            self.odometry_glitches += 1;
+            step = Pose2::IDENTITY;
+        }
+        // Predict: draw every particle's pose from the motion model (G07 eq. (5)).
+        let motion: MotionModelConfig = self.cfg.motion;
+        let seed = self.cfg.seed;
+        for (i, p) in self.particles.iter_mut().enumerate() {
+            p.pose = motion.sample(p.pose, step, &mut stream(seed, k, i));
+        }
+        self.moved_m += step.translation_norm();
+        self.turned_rad += step.theta.abs();
+        if self.moved_m < self.cfg.linear_update_m && self.turned_rad < self.cfg.angular_update_rad
+        {
+            return Ok(None);
+        }
+        self.moved_m = 0.0;
+        self.turned_rad = 0.0;
+        self.update(k, scan).map(Some)
+    }
+
+    /// The first scan: every particle starts at its odometry pose with the scan inserted.
+    /// One map is built and shared by all particles.
+    fn initialise(&mut self, k: usize, scan: &Scan) -> Result<StepStats, MapperError> {
+        let t0 = Instant::now();
+        let geometry = GridGeometry::new(self.cfg.resolution_m)
+            .ok_or_else(|| ConfigError(format!("resolution_m is {}", self.cfg.resolution_m)))?;
+        let mut grid = TiledGrid::new(geometry, &self.cfg.sensor, self.cfg.limits);
+        let mut field = LikelihoodField::new(geometry, &self.cfg.field);
+        let prepared = PreparedScan::new(
+            scan,
+            self.cfg.max_usable_range_m,
+            self.cfg.matcher.beam_skip,
+        );
+        let pose = scan.odometry;
+        let mut beams = Vec::new();
+        let origin = prepared.world_beams(pose, &mut beams);
+        let scratch = &mut self.scratch[0];
+        grid.insert_scan(origin, &beams, scratch)
+            .map_err(|source| MapperError::Grid {
+                scan_index: k,
+                line: scan.line,
+                source,
+            })?;
+        field.update(&grid, &scratch.flipped);
+        let p = Particle {
+            pose,
+            log_weight: 0.0,
+            accumulated_log_weight: 0.0,
+            grid,
+            field,
+            trajectory: Trajectory::new().push(k, pose),
+        };
+        self.particles = vec![p; self.cfg.particles];
+        let n = self.particles.len() as f64;
+        let s = StepStats {
+            scan_index: k,
+            timestamp_s: scan.timestamp_s,
+            neff: n,
+            resampled: false,
+            best_weight: 1.0 / n,
+            mean_score: 0.0,
+            accepted_share: 0.0,
+            map_bytes: self.map_bytes(),
+            time_s: t0.elapsed().as_secs_f64(),
+        };
+        self.stats.push(s.clone());
+        Ok(s)
+    }
+
+    /// A processed scan: match, weight, insert (in parallel over particles), then resample
+    /// if the weights degenerated.
+    fn update(&mut self, k: usize, scan: &Scan) -> Result<StepStats, MapperError> {
+        let t0 = Instant::now();
+        let cfg = &self.cfg;
+        let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
+        let results: Vec<Result<(f64, bool), GridError>> = self
+            .particles
+            .par_iter_mut()
+            .zip(self.scratch.par_iter_mut())
+            .map_init(Vec::<WorldBeam>::new, |beams, (p, scratch)| {
+                // Match: the mode of the observation likelihood near the predicted pose
+                // (G07 sec. IV, the scan-matching step of the improved proposal).
+                let m = hill_climb(&p.field, p.pose, &prepared.hits, &cfg.matcher);
+                p.pose = m.pose;
+                // Weight: w_t = w_{t-1} · p(z_t | m, x_t) (G07 eq. (4), GMapping's form).
+                let l = scan_log_likelihood(
+                    &p.field,
+                    p.pose,
+                    &prepared.hits,
+                    cfg.matcher.unmatched_beam_log_likelihood,
+                );
+                p.log_weight += l;
+                p.accumulated_log_weight += l;
+                // Insert the scan into the particle's own map.
+                let origin = prepared.world_beams(p.pose, beams);
+                p.grid.insert_scan(origin, beams, scratch)?;
+                p.field.update(&p.grid, &scratch.flipped);
+                p.trajectory = p.trajectory.push(k, p.pose);
+                Ok((m.score, m.accepted))
+            })
+            .collect();
+        let mut score_sum = 0.0;
+        let mut accepted = 0usize;
+        for r in results {
+            let (s, a) = r.map_err(|source| MapperError::Grid {
+                scan_index: k,
+                line: scan.line,
+                source,
+            })?;
+            score_sum += s;
+            accepted += a as usize;
+        }
+        // Normalise with GMapping's smoothing and decide on resampling (G07 eq. (20)).
+        let n = self.particles.len();
+        let logw: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
+        let w = normalized_weights(&logw, cfg.ogain);
+        let neff_value = neff(&w);
+        let best_weight = w.iter().cloned().fold(0.0, f64::max);
+        let resampled = neff_value < cfg.resample_threshold * n as f64;
+        if resampled {
+            let u0: f64 = stream(cfg.seed, k, n).gen();
+            let picks = low_variance_resample(&w, u0);
+            let mut next: Vec<Particle> =
+                picks.iter().map(|&i| self.particles[i].clone()).collect();
+            for p in &mut next {
+                p.log_weight = 0.0;
+            }
+            self.particles = next;
+        }
+        let s = StepStats {
+            scan_index: k,
+            timestamp_s: scan.timestamp_s,
+            neff: neff_value,
+            resampled,
+            best_weight,
+            mean_score: score_sum / n as f64,
+            accepted_share: accepted as f64 / n as f64,
+            map_bytes: self.map_bytes(),
+            time_s: t0.elapsed().as_secs_f64(),
+        };
+        self.stats.push(s.clone());
+        Ok(s)
+    }
+
+    /// Bytes of all particles' maps and fields, each shared tile counted once.
+    pub fn map_bytes(&self) -> u64 {
+        let mut seen = HashSet::new();
+        let mut bytes = 0u64;
+        for p in &self.particles {
+            for (_, t) in p.grid.tiles() {
+                if seen.insert(Arc::as_ptr(t) as usize) {
+                    bytes += crate::grid::Tile::BYTES as u64;
+                }
+            }
+            bytes += p.field.unique_bytes(&mut seen);
+            let (_, w, h) = p.grid.table_bounds();
+            bytes += (w * h * 16) as u64;
+        }
+        bytes
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streams_differ_by_step_and_slot_and_repeat_for_the_same_inputs() {
+        let a: u64 = stream(1, 2, 3).gen();
+        assert_eq!(a, stream(1, 2, 3).gen::<u64>());
+        assert_ne!(a, stream(1, 2, 4).gen::<u64>());
+        assert_ne!(a, stream(1, 3, 3).gen::<u64>());
+        assert_ne!(a, stream(2, 2, 3).gen::<u64>());
+    }
+}

@@ -1,0 +1,129 @@
+//! GMapping's odometry motion model (`MotionModel::drawFromMotion` in openslam_gmapping;
+//! Grisetti et al. 2007, eq. (5)'s p(x_t | x_{t-1}, u_{t-1})).
+//!
+//! For the odometry step d = o_prev⁻¹ ⊕ o_now, each component of d gets Gaussian noise:
+//!
+//! ```text
+//! sigma_x     = srr·|dx| + str·|dθ| + 0.3·srr·|dy|
+//! sigma_y     = srr·|dy| + str·|dθ| + 0.3·srr·|dx|
+//! sigma_theta = stt·|dθ| + srt·sqrt(dx² + dy²)
+//! ```
+//!
+//! and the particle composes its pose with the noisy step. The names follow GMapping's
+//! *code*: `str` is rotation into translation, `srt` translation into rotation (its
+//! documentation says the opposite).
+
+use crate::geometry::Pose2;
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// Noise parameters of the odometry model (unitless ratios).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotionModelConfig {
+    /// Translation noise per metre translated (GMapping `srr`).
+    pub srr: f64,
+    /// Rotation noise per metre translated (GMapping `srt`).
+    pub srt: f64,
+    /// Translation noise per radian rotated (GMapping `str`).
+    #[serde(rename = "str")]
+    pub str_: f64,
+    /// Rotation noise per radian rotated (GMapping `stt`).
+    pub stt: f64,
+}
+
+impl Default for MotionModelConfig {
+    /// slam_gmapping's defaults.
+    fn default() -> Self {
+        MotionModelConfig {
+            srr: 0.1,
+            srt: 0.2,
+            str_: 0.1,
+            stt: 0.2,
+        }
+    }
+}
+
+impl MotionModelConfig {
+    /// Checks the ranges; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("srr", self.srr),
+            ("srt", self.srt),
+            ("str", self.str_),
+            ("stt", self.stt),
+        ] {
+            if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
+                return Err(format!("motion.{name} is {v}, must lie in [0, 10]"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Standard deviations `(sigma_x, sigma_y, sigma_theta)` for the odometry step `d`.
+    pub fn sigmas(&self, d: Pose2) -> (f64, f64, f64) {
+        let (ax, ay, at) = (d.x.abs(), d.y.abs(), d.theta.abs());
+        let sxy = 0.3 * self.srr;
+        (
+            self.srr * ax + self.str_ * at + sxy * ay,
+            self.srr * ay + self.str_ * at + sxy * ax,
+            self.stt * at + self.srt * d.translation_norm(),
+        )
+    }
+
+    /// A sample of the pose after the odometry step `d` from `pose`.
+    pub fn sample<R: Rng + ?Sized>(&self, pose: Pose2, d: Pose2, rng: &mut R) -> Pose2 {
+        let (sx, sy, st) = self.sigmas(d);
+        let mut n = || -> f64 { StandardNormal.sample(rng) };
+        let noisy = Pose2::new(d.x + sx * n(), d.y + sy * n(), d.theta + st * n());
+        pose.compose(noisy)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn sample_mean_and_spread_match_the_formula() {
+        let m = MotionModelConfig::default();
+        let d = Pose2::new(0.5, 0.1, 0.2);
+        let (sx, sy, st) = m.sigmas(d);
+        assert!((sx - (0.1 * 0.5 + 0.1 * 0.2 + 0.03 * 0.1)).abs() < 1e-12);
+        assert!((sy - (0.1 * 0.1 + 0.1 * 0.2 + 0.03 * 0.5)).abs() < 1e-12);
+        assert!((st - (0.2 * 0.2 + 0.2 * d.translation_norm())).abs() < 1e-12);
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let n = 20000;
+        let (mut s, mut s2) = ([0.0; 3], [0.0; 3]);
+        for _ in 0..n {
+            // From the identity, the sample *is* the noisy step.
+            let p = m.sample(Pose2::IDENTITY, d, &mut rng);
+            for (k, v) in [p.x, p.y, p.theta].into_iter().enumerate() {
+                s[k] += v;
+                s2[k] += v * v;
+            }
+        }
+        let expect_mean = [d.x, d.y, d.theta];
+        let expect_sd = [sx, sy, st];
+        for k in 0..3 {
+            let mean = s[k] / n as f64;
+            let sd = (s2[k] / n as f64 - mean * mean).sqrt();
+            assert!((mean - expect_mean[k]).abs() < 4.0 * expect_sd[k] / (n as f64).sqrt());
+            assert!(
+                (sd / expect_sd[k] - 1.0).abs() < 0.03,
+                "component {k}: sd {sd} vs {}",
+                expect_sd[k]
+            );
+        }
+    }
+
+    #[test]
+    fn no_motion_means_no_noise() {
+        let m = MotionModelConfig::default();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(1);
+        let p = Pose2::new(1.0, 2.0, 0.3);
+        assert_eq!(m.sample(p, Pose2::IDENTITY, &mut rng), p);
+    }
+}
