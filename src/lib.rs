@@ -11,6 +11,8 @@ pub mod geometry;
 pub mod grid;
 pub mod log;
 pub mod matching;
+pub mod render;
 pub mod sim;
+pub mod slam;
 
 pub use geometry::{wrap_angle, Point2, Pose2};

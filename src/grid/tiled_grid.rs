@@ -7,7 +7,6 @@ use super::tile::Tile;
 use super::tile_table::TileTable;
 use crate::export::{CellState, OccupancyImage};
 use crate::geometry::Point2;
-use bitvec::vec::BitVec;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -71,8 +70,8 @@ pub struct WorldBeam {
 /// bounding box and the list of cells whose occupied state flipped).
 #[derive(Debug, Default, Clone)]
 pub struct InsertScratch {
-    hit: BitVec,
-    seen: BitVec,
+    hit: Vec<u64>,
+    seen: Vec<u64>,
     ends: Vec<(CellIndex, bool)>,
     /// Cells whose occupied state changed in the last insertion.
     pub flipped: Vec<CellIndex>,
@@ -230,41 +229,72 @@ impl TiledGrid {
             scratch.ends.push((c, b.hit));
         }
         self.ensure_covers(lo, hi)?;
-        let w = (hi.x - lo.x + 1) as usize;
-        let n = w * (hi.y - lo.y + 1) as usize;
-        let idx = |c: CellIndex| (c.y - lo.y) as usize * w + (c.x - lo.x) as usize;
-        scratch.hit.clear();
-        scratch.hit.resize(n, false);
-        scratch.seen.clear();
-        scratch.seen.resize(n, false);
-        for &(c, hit) in &scratch.ends {
+        // Phase 1: decide the update of every cell, at most one per cell, in two bitmaps
+        // over the tiles of the bounding box. They are indexed tile-major (tile, offset in
+        // tile) so that phase 2 meets the cells grouped by tile.
+        let (tlo, thi) = (lo.tile(), hi.tile());
+        let tw = (thi.x - tlo.x + 1) as usize;
+        let words = tw * (thi.y - tlo.y + 1) as usize * (TILE_CELLS / 64);
+        let idx = |c: CellIndex| {
+            let t = c.tile();
+            (((t.y - tlo.y) as usize * tw + (t.x - tlo.x) as usize)
+                << (2 * super::cell::TILE_SHIFT))
+                | c.offset_in_tile()
+        };
+        let InsertScratch {
+            hit: hit_bits,
+            seen,
+            ends,
+            flipped,
+        } = scratch;
+        hit_bits.clear();
+        hit_bits.resize(words, 0);
+        seen.clear();
+        seen.resize(words, 0);
+        for &(c, hit) in ends.iter() {
             if hit {
-                scratch.hit.set(idx(c), true);
+                let i = idx(c);
+                hit_bits[i >> 6] |= 1 << (i & 63);
+                seen[i >> 6] |= 1 << (i & 63);
             }
         }
-        let ends = std::mem::take(&mut scratch.ends);
-        for &(end, hit) in &ends {
+        for &(end, _) in ends.iter() {
             for_each_cell_on_line(o, end, |c| {
                 let i = idx(c);
-                if (hit && c == end) || scratch.hit[i] || scratch.seen[i] {
-                    return;
-                }
-                scratch.seen.set(i, true);
-                if self.apply(c, false) {
-                    scratch.flipped.push(c);
-                }
+                seen[i >> 6] |= 1 << (i & 63);
             });
         }
-        for &(c, hit) in &ends {
-            let i = idx(c);
-            if hit && !scratch.seen[i] {
-                scratch.seen.set(i, true);
-                if self.apply(c, true) {
-                    scratch.flipped.push(c);
+        // Phase 2: apply, one tile at a time (one copy-on-write check per tile).
+        let u = self.update;
+        for (w, &bits) in seen.iter().enumerate() {
+            if bits == 0 {
+                continue;
+            }
+            let lt = (w * 64) >> (2 * super::cell::TILE_SHIFT);
+            let ti = TileIndex {
+                x: tlo.x + (lt % tw) as i32,
+                y: tlo.y + (lt / tw) as i32,
+            };
+            let tile = self
+                .tiles
+                .get_mut(ti)
+                .expect("insert_scan: ensure_covers covered the bounding box");
+            let mut rest = bits;
+            while rest != 0 {
+                let b = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                let offset = (w * 64 + b) & (TILE_CELLS - 1);
+                let l = tile.log_odds(offset);
+                let nl = if hit_bits[w] & (1 << b) != 0 {
+                    u.apply_hit(l)
+                } else {
+                    u.apply_miss(l)
+                };
+                if tile.set(offset, nl) {
+                    flipped.push(ti.cell(offset % TILE_SIZE, offset / TILE_SIZE));
                 }
             }
         }
-        scratch.ends = ends;
         Ok(())
     }
 

@@ -52,6 +52,18 @@ impl FieldConfig {
     }
 }
 
+/// `floor` without a libm call (the default x86-64 target has no SSE4.1 `roundss`).
+/// Exact for |x| < 2^31, which the grid's extent limit guarantees.
+#[inline(always)]
+fn fast_floor(x: f32) -> f32 {
+    let t = x as i32 as f32;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
 /// One tile of field values in [0, 1].
 #[derive(Clone)]
 pub struct FieldTile(Box<[f32; TILE_CELLS]>);
@@ -136,22 +148,34 @@ impl LikelihoodField {
         &self.geometry
     }
 
-    #[inline]
-    fn kernel_at(&self, dx: i32, dy: i32) -> f32 {
-        let side = 2 * self.radius + 1;
-        self.kernel[((dy + self.radius) * side + dx + self.radius) as usize]
-    }
-
     fn cover(&mut self, lo: CellIndex, hi: CellIndex) {
         self.tiles.grow_to_cover(lo.tile(), hi.tile(), 2);
     }
 
-    #[inline]
-    fn set_max(&mut self, c: CellIndex, v: f32) {
-        if let Some(t) = self.tiles.get_mut(c.tile()) {
-            let cell = &mut t.0[c.offset_in_tile()];
-            if v > *cell {
-                *cell = v;
+    /// Calls `f(tile, x, y, offset)` for every cell `(x, y)` of the box `lo..=hi`, visiting
+    /// one tile at a time so that each tile is made writable once. The table must cover it.
+    fn for_each_in_box(
+        &mut self,
+        lo: CellIndex,
+        hi: CellIndex,
+        mut f: impl FnMut(&mut FieldTile, i32, i32, usize),
+    ) {
+        let (tlo, thi) = (lo.tile(), hi.tile());
+        for ty in tlo.y..=thi.y {
+            for tx in tlo.x..=thi.x {
+                let ti = TileIndex { x: tx, y: ty };
+                let base = ti.cell(0, 0);
+                let (x0, x1) = (lo.x.max(base.x), hi.x.min(base.x + TILE_SIZE as i32 - 1));
+                let (y0, y1) = (lo.y.max(base.y), hi.y.min(base.y + TILE_SIZE as i32 - 1));
+                let Some(tile) = self.tiles.get_mut(ti) else {
+                    continue;
+                };
+                for y in y0..=y1 {
+                    let row = ((y - base.y) as usize) * TILE_SIZE;
+                    for x in x0..=x1 {
+                        f(tile, x, y, row + (x - base.x) as usize);
+                    }
+                }
             }
         }
     }
@@ -159,60 +183,51 @@ impl LikelihoodField {
     /// Adds the kernel of an occupied cell `c`.
     fn stamp(&mut self, c: CellIndex) {
         let r = self.radius;
-        self.cover(
+        let (lo, hi) = (
             CellIndex::new(c.x - r, c.y - r),
             CellIndex::new(c.x + r, c.y + r),
         );
-        for dy in -r..=r {
-            for dx in -r..=r {
-                let v = self.kernel_at(dx, dy);
-                if v > 0.0 {
-                    self.set_max(CellIndex::new(c.x + dx, c.y + dy), v);
-                }
+        self.cover(lo, hi);
+        let kernel = Arc::clone(&self.kernel);
+        let side = 2 * r + 1;
+        self.for_each_in_box(lo, hi, |t, x, y, o| {
+            let v = kernel[((y - c.y + r) * side + (x - c.x + r)) as usize];
+            if v > t.0[o] {
+                t.0[o] = v;
             }
-        }
+        });
     }
 
     /// Recomputes every value within the radius of `c` from the grid.
-    fn recompute_around(&mut self, grid: &TiledGrid, c: CellIndex, occ: &mut Vec<bool>) {
+    fn recompute_around(&mut self, grid: &TiledGrid, c: CellIndex, occ: &mut Vec<CellIndex>) {
         let r = self.radius;
-        let w = 4 * r + 1;
+        // The occupied cells that can reach the window.
         occ.clear();
-        occ.resize((w * w) as usize, false);
-        let mut any = false;
-        for y in 0..w {
-            for x in 0..w {
-                let o = grid.is_occupied(CellIndex::new(c.x - 2 * r + x, c.y - 2 * r + y));
-                occ[(y * w + x) as usize] = o;
-                any |= o;
-            }
-        }
-        for qy in -r..=r {
-            for qx in -r..=r {
-                let q = CellIndex::new(c.x + qx, c.y + qy);
-                let mut best = 0.0f32;
-                if any {
-                    for dy in -r..=r {
-                        let row = (qy + r + dy + r) * w;
-                        for dx in -r..=r {
-                            if occ[(row + qx + r + dx + r) as usize] {
-                                best = best.max(self.kernel_at(dx, dy));
-                            }
-                        }
-                    }
-                }
-                if let Some(t) = self.tiles.get(q.tile()) {
-                    if t.0[q.offset_in_tile()] != best {
-                        if let Some(t) = self.tiles.get_mut(q.tile()) {
-                            t.0[q.offset_in_tile()] = best;
-                        }
-                    }
-                } else if best > 0.0 {
-                    self.cover(q, q);
-                    self.set_max(q, best);
+        for y in c.y - 2 * r..=c.y + 2 * r {
+            for x in c.x - 2 * r..=c.x + 2 * r {
+                let q = CellIndex::new(x, y);
+                if grid.is_occupied(q) {
+                    occ.push(q);
                 }
             }
         }
+        let (lo, hi) = (
+            CellIndex::new(c.x - r, c.y - r),
+            CellIndex::new(c.x + r, c.y + r),
+        );
+        self.cover(lo, hi);
+        let kernel = Arc::clone(&self.kernel);
+        let side = 2 * r + 1;
+        self.for_each_in_box(lo, hi, |t, x, y, o| {
+            let mut best = 0.0f32;
+            for q in occ.iter() {
+                let (dx, dy) = (x - q.x, y - q.y);
+                if dx.abs() <= r && dy.abs() <= r {
+                    best = best.max(kernel[((dy + r) * side + dx + r) as usize]);
+                }
+            }
+            t.0[o] = best;
+        });
     }
 
     /// Brings the field up to date after the cells `flipped` changed their occupied state
@@ -241,14 +256,15 @@ impl LikelihoodField {
 
     /// The field at a point given in cell units (`x / resolution`), bilinearly
     /// interpolated between cell centres.
-    #[inline]
+    #[inline(always)]
     pub fn sample(&self, x_cells: f32, y_cells: f32) -> f32 {
         let u = x_cells - 0.5;
         let v = y_cells - 0.5;
-        let (fu, fv) = (u.floor(), v.floor());
+        let (fu, fv) = (fast_floor(u), fast_floor(v));
         let (ax, ay) = (u - fu, v - fv);
         let c = CellIndex::new(fu as i32, fv as i32);
         let o = c.offset_in_tile();
+        debug_assert!((0.0..=1.0).contains(&ax) && (0.0..=1.0).contains(&ay));
         let (v00, v10, v01, v11);
         if (o % TILE_SIZE) < TILE_SIZE - 1 && o < TILE_CELLS - TILE_SIZE {
             // All four cells lie in one tile.

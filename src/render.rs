@@ -1,0 +1,77 @@
+//! The map a trajectory implies: every scan re-inserted at its pose into a fresh grid, at
+//! any resolution. The particle filter's final map and `gridslam render` both use this.
+
+use crate::geometry::Pose2;
+use crate::grid::{GridError, GridGeometry, InsertScratch, LogOddsConfig, MapLimits, TiledGrid};
+use crate::log::Scan;
+use crate::matching::PreparedScan;
+use serde::{Deserialize, Serialize};
+
+/// How to render.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RenderConfig {
+    /// Cell size of the rendered map, metres.
+    pub resolution_m: f64,
+    /// Returns beyond this are cut to it and only clear, metres.
+    pub max_usable_range_m: f64,
+    /// Occupancy update.
+    pub sensor: LogOddsConfig,
+    /// Map size limits.
+    pub limits: MapLimits,
+}
+
+/// Errors of rendering.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// Different numbers of scans and poses.
+    #[error("{scans} scans but {poses} poses: give one pose per scan")]
+    CountMismatch {
+        /// Number of scans.
+        scans: usize,
+        /// Number of poses.
+        poses: usize,
+    },
+    /// Bad resolution.
+    #[error("map resolution {0} m is not a positive number")]
+    Resolution(f64),
+    /// A scan did not fit the map.
+    #[error("scan {index} (log line {line}): {source}")]
+    Grid {
+        /// Scan index.
+        index: usize,
+        /// Its log line.
+        line: u64,
+        /// What the grid said.
+        source: GridError,
+    },
+}
+
+/// Inserts `scans[i]` at `poses[i]` for every `i` into a fresh grid.
+pub fn render_map(
+    scans: &[Scan],
+    poses: &[Pose2],
+    cfg: &RenderConfig,
+) -> Result<TiledGrid, RenderError> {
+    if scans.len() != poses.len() {
+        return Err(RenderError::CountMismatch {
+            scans: scans.len(),
+            poses: poses.len(),
+        });
+    }
+    let geometry =
+        GridGeometry::new(cfg.resolution_m).ok_or(RenderError::Resolution(cfg.resolution_m))?;
+    let mut grid = TiledGrid::new(geometry, &cfg.sensor, cfg.limits);
+    let mut scratch = InsertScratch::default();
+    let mut beams = Vec::new();
+    for (index, (scan, &pose)) in scans.iter().zip(poses).enumerate() {
+        let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
+        let origin = prepared.world_beams(pose, &mut beams);
+        grid.insert_scan(origin, &beams, &mut scratch)
+            .map_err(|source| RenderError::Grid {
+                index,
+                line: scan.line,
+                source,
+            })?;
+    }
+    Ok(grid)
+}

@@ -1,0 +1,124 @@
+//! The whole mapping job on a sequence of scans: run the particle filter, give every scan
+//! a pose, refine the poses against the final map, and render the final map.
+
+use crate::filter::{Mapper, MapperConfig, MapperError, StepStats};
+use crate::geometry::Pose2;
+use crate::grid::TiledGrid;
+use crate::log::Scan;
+use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
+use crate::render::{render_map, RenderConfig, RenderError};
+use rayon::prelude::*;
+
+/// Errors of a mapping run.
+#[derive(Debug, thiserror::Error)]
+pub enum SlamError {
+    /// The filter failed.
+    #[error(transparent)]
+    Mapper(#[from] MapperError),
+    /// Rendering failed.
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    /// No scans were given.
+    #[error("no scans to map")]
+    NoScans,
+}
+
+/// What a mapping run produced.
+#[derive(Debug)]
+pub struct SlamOutput {
+    /// One pose per scan, in scan order.
+    pub poses: Vec<Pose2>,
+    /// Poses of the best particle at the processed scans: `(scan index, pose)`.
+    pub processed: Vec<(usize, Pose2)>,
+    /// Per processed scan statistics.
+    pub stats: Vec<StepStats>,
+    /// The final map rendered from `poses` at the map resolution.
+    pub map: TiledGrid,
+    /// Odometry steps replaced by no motion.
+    pub odometry_glitches: usize,
+}
+
+/// Pose of every scan from the processed poses: a processed scan gets its pose, a skipped
+/// one the last processed pose composed with the odometry since then (GMapping's
+/// behaviour).
+pub fn poses_from_odometry(scans: &[Scan], processed: &[(usize, Pose2)]) -> Vec<Pose2> {
+    let mut out = Vec::with_capacity(scans.len());
+    let mut next = 0;
+    let mut anchor: Option<(usize, Pose2)> = None;
+    for (k, scan) in scans.iter().enumerate() {
+        while next < processed.len() && processed[next].0 <= k {
+            anchor = Some(processed[next]);
+            next += 1;
+        }
+        let pose = match anchor {
+            Some((j, p)) => p.compose(scans[j].odometry.between(scan.odometry)),
+            None => scan.odometry,
+        };
+        out.push(pose);
+    }
+    out
+}
+
+/// Matches every scan against `grid`'s likelihood field, starting at `poses[i]`.
+pub fn refine_poses(
+    scans: &[Scan],
+    poses: &[Pose2],
+    grid: &TiledGrid,
+    cfg: &MapperConfig,
+) -> Vec<Pose2> {
+    let field = LikelihoodField::from_grid(grid, &cfg.field);
+    scans
+        .par_iter()
+        .zip(poses.par_iter())
+        .map(|(scan, &start)| {
+            let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
+            hill_climb(&field, start, &prepared.hits, &cfg.matcher).pose
+        })
+        .collect()
+}
+
+/// Runs the mapper over `scans` and produces a pose for every scan and the final map at
+/// `map_resolution_m`. `progress` is called with the number of scans done.
+pub fn map_scans(
+    scans: &[Scan],
+    cfg: &MapperConfig,
+    map_resolution_m: f64,
+    progress: &mut dyn FnMut(usize),
+) -> Result<SlamOutput, SlamError> {
+    if scans.is_empty() {
+        return Err(SlamError::NoScans);
+    }
+    let mut mapper = Mapper::new(cfg.clone())?;
+    for (i, scan) in scans.iter().enumerate() {
+        mapper.process(scan)?;
+        progress(i + 1);
+    }
+    let stats = mapper.stats().to_vec();
+    let odometry_glitches = mapper.odometry_glitches();
+    let best = mapper.into_best().ok_or(SlamError::NoScans)?;
+    let processed = best.trajectory.to_vec();
+    let mut poses = poses_from_odometry(scans, &processed);
+    let render_cfg = |resolution_m| RenderConfig {
+        resolution_m,
+        max_usable_range_m: cfg.max_usable_range_m,
+        sensor: cfg.sensor,
+        limits: cfg.limits,
+    };
+    if cfg.refine.enabled {
+        let mut grid = best.grid;
+        for pass in 0..cfg.refine.passes.max(1) {
+            if pass > 0 {
+                grid = render_map(scans, &poses, &render_cfg(cfg.resolution_m))?;
+            }
+            poses = refine_poses(scans, &poses, &grid, cfg);
+        }
+    }
+    let map = render_map(scans, &poses, &render_cfg(map_resolution_m))?;
+    Ok(SlamOutput {
+        poses,
+        processed,
+        stats,
+        map,
+        odometry_glitches,
+    })
+}
