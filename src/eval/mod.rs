@@ -2,9 +2,11 @@
 
 mod distance_transform;
 mod relations;
+mod trajectory_error;
 
 pub use distance_transform::squared_distance_transform;
 pub use relations::{
     evaluate_relations, read_relations, EvalError, MeanStd, Relation, RelationsReport,
     DEFAULT_TIME_TOLERANCE_S,
 };
+pub use trajectory_error::{ate, rpe, AteReport, RpeReport};
