@@ -221,8 +221,9 @@ impl fmt::Display for RelationsReport {
 }
 
 /// Scores a trajectory against relations. Each timestamp is matched to the pose with the
-/// nearest timestamp within `tolerance_s` (see [`TimeIndex`] for ties); a relation with an
-/// unmatched timestamp is counted in `unmatched` and left out of the statistics. The
+/// nearest timestamp within `tolerance_s`; when several poses share that timestamp the first
+/// in trajectory order is taken, and of two equally near timestamps the earlier. A relation
+/// with an unmatched timestamp is counted in `unmatched` and left out of the statistics. The
 /// trajectory need not be sorted by time.
 pub fn evaluate_relations(
     trajectory: &[(f64, Pose2)],
