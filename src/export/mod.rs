@@ -3,7 +3,9 @@
 pub mod atomic;
 mod error;
 mod map_image;
+pub mod map_server;
 
 pub use atomic::{write_atomically, write_bytes_atomically};
 pub use error::ExportError;
 pub use map_image::{CellState, OccupancyImage};
+pub use map_server::{load_map, save_map, MapMode, MapYaml};
