@@ -4,8 +4,12 @@ pub mod atomic;
 mod error;
 mod map_image;
 pub mod map_server;
+pub mod preview;
+pub mod trajectory;
 
 pub use atomic::{write_atomically, write_bytes_atomically};
 pub use error::ExportError;
 pub use map_image::{CellState, OccupancyImage};
 pub use map_server::{load_map, save_map, MapMode, MapYaml};
+pub use preview::save_preview;
+pub use trajectory::{format_tum, read_tum, write_tum, StampedPose};
