@@ -181,6 +181,23 @@ mod tests {
         assert_eq!(entries(dir.path()), vec!["map.pgm"]);
     }
 
+    #[cfg(unix)]
+    #[test]
+    fn disk_full_while_writing_is_reported_as_such_and_keeps_old_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("map.pgm");
+        fs::write(&path, b"old").unwrap();
+        let err = write_atomically(&path, |w| {
+            w.write_all(b"partial")?;
+            Err(io::Error::from_raw_os_error(28)) // ENOSPC, as a full disk reports it
+        })
+        .unwrap_err();
+        assert!(matches!(err, ExportError::DiskFull { .. }), "{err:?}");
+        assert!(err.to_string().contains("disk full while writing"), "{err}");
+        assert_eq!(fs::read(&path).unwrap(), b"old");
+        assert_eq!(entries(dir.path()), vec!["map.pgm"]);
+    }
+
     #[test]
     fn failing_writer_creates_no_file_when_none_existed() {
         let dir = tempfile::tempdir().unwrap();
