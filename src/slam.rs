@@ -8,6 +8,7 @@ use crate::log::Scan;
 use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
 use crate::render::{render_map, RenderConfig, RenderError};
 use rayon::prelude::*;
+use std::time::Instant;
 
 /// Errors of a mapping run.
 #[derive(Debug, thiserror::Error)]
@@ -36,6 +37,19 @@ pub struct SlamOutput {
     pub map: TiledGrid,
     /// Odometry steps replaced by no motion.
     pub odometry_glitches: usize,
+    /// Where the time went.
+    pub timings: Timings,
+}
+
+/// Wall time of the phases of a run, seconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Timings {
+    /// The particle filter over all scans.
+    pub filter_s: f64,
+    /// Refinement of every scan's pose.
+    pub refine_s: f64,
+    /// Rendering the final map.
+    pub render_s: f64,
 }
 
 /// Pose of every scan from the processed poses: a processed scan gets its pose, a skipped
@@ -88,6 +102,8 @@ pub fn map_scans(
     if scans.is_empty() {
         return Err(SlamError::NoScans);
     }
+    let mut timings = Timings::default();
+    let t0 = Instant::now();
     let mut mapper = Mapper::new(cfg.clone())?;
     for (i, scan) in scans.iter().enumerate() {
         mapper.process(scan)?;
@@ -98,6 +114,8 @@ pub fn map_scans(
     let best = mapper.into_best().ok_or(SlamError::NoScans)?;
     let processed = best.trajectory.to_vec();
     let mut poses = poses_from_odometry(scans, &processed);
+    timings.filter_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
     let render_cfg = |resolution_m| RenderConfig {
         resolution_m,
         max_usable_range_m: cfg.max_usable_range_m,
@@ -113,8 +131,12 @@ pub fn map_scans(
             poses = refine_poses(scans, &poses, &grid, cfg);
         }
     }
+    timings.refine_s = t1.elapsed().as_secs_f64();
+    let t2 = Instant::now();
     let map = render_map(scans, &poses, &render_cfg(map_resolution_m))?;
+    timings.render_s = t2.elapsed().as_secs_f64();
     Ok(SlamOutput {
+        timings,
         poses,
         processed,
         stats,

@@ -62,6 +62,8 @@ pub struct StepStats {
     pub mean_score: f64,
     /// Share of particles whose match was accepted.
     pub accepted_share: f64,
+    /// Mean number of score evaluations per match.
+    pub mean_evaluations: f64,
     /// Bytes held by all particles' maps and fields together, each shared tile counted
     /// once.
     pub map_bytes: u64,
@@ -241,6 +243,7 @@ impl Mapper {
             best_weight: 1.0 / n,
             mean_score: 0.0,
             accepted_share: 0.0,
+            mean_evaluations: 0.0,
             map_bytes: self.map_bytes(),
             time_s: t0.elapsed().as_secs_f64(),
         };
@@ -254,7 +257,7 @@ impl Mapper {
         let t0 = Instant::now();
         let cfg = &self.cfg;
         let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
-        let results: Vec<Result<(f64, bool), GridError>> = self
+        let results: Vec<Result<(f64, bool, u32), GridError>> = self
             .particles
             .par_iter_mut()
             .zip(self.scratch.par_iter_mut())
@@ -277,19 +280,21 @@ impl Mapper {
                 p.grid.insert_scan(origin, beams, scratch)?;
                 p.field.update(&p.grid, &scratch.flipped);
                 p.trajectory = p.trajectory.push(k, p.pose);
-                Ok((m.score, m.accepted))
+                Ok((m.score, m.accepted, m.evaluations))
             })
             .collect();
         let mut score_sum = 0.0;
         let mut accepted = 0usize;
+        let mut evaluations = 0u64;
         for r in results {
-            let (s, a) = r.map_err(|source| MapperError::Grid {
+            let (s, a, e) = r.map_err(|source| MapperError::Grid {
                 scan_index: k,
                 line: scan.line,
                 source,
             })?;
             score_sum += s;
             accepted += a as usize;
+            evaluations += e as u64;
         }
         // Normalise with GMapping's smoothing and decide on resampling (G07 eq. (20)).
         let n = self.particles.len();
@@ -316,6 +321,7 @@ impl Mapper {
             best_weight,
             mean_score: score_sum / n as f64,
             accepted_share: accepted as f64 / n as f64,
+            mean_evaluations: evaluations as f64 / n as f64,
             map_bytes: self.map_bytes(),
             time_s: t0.elapsed().as_secs_f64(),
         };

@@ -9,7 +9,7 @@ type KnownBits = BitArr!(for TILE_CELLS, in u64, Lsb0);
 /// A `TILE_SIZE × TILE_SIZE` block of cells, row-major.
 #[derive(Clone)]
 pub struct Tile {
-    log_odds: Box<[f32; TILE_CELLS]>,
+    log_odds: [f32; TILE_CELLS],
     known: KnownBits,
     /// Number of cells with `is_occupied(log_odds)`, kept up to date by the setters.
     occupied: u32,
@@ -18,7 +18,7 @@ pub struct Tile {
 impl Default for Tile {
     fn default() -> Self {
         Tile {
-            log_odds: Box::new([0.0; TILE_CELLS]),
+            log_odds: [0.0; TILE_CELLS],
             known: BitArray::ZERO,
             occupied: 0,
         }

@@ -66,11 +66,11 @@ fn fast_floor(x: f32) -> f32 {
 
 /// One tile of field values in [0, 1].
 #[derive(Clone)]
-pub struct FieldTile(Box<[f32; TILE_CELLS]>);
+pub struct FieldTile([f32; TILE_CELLS]);
 
 impl Default for FieldTile {
     fn default() -> Self {
-        FieldTile(Box::new([0.0; TILE_CELLS]))
+        FieldTile([0.0; TILE_CELLS])
     }
 }
 
