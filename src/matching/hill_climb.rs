@@ -180,6 +180,9 @@ pub fn hill_climb(
     let mut evaluations = 1;
     let (mut ls, mut as_) = (cfg.linear_step_m, cfg.angular_step_rad);
     let mut halvings = 0;
+    // The move just taken; its opposite leads back to a pose known to score lower, so it
+    // is not tried again until the steps are halved.
+    let mut last_move: Option<usize> = None;
     while halvings <= cfg.iterations && evaluations < MAX_EVALUATIONS {
         let moves = [
             Pose2::new(best.x + ls, best.y, best.theta),
@@ -189,20 +192,25 @@ pub fn hill_climb(
             Pose2::new(best.x, best.y, best.theta + as_),
             Pose2::new(best.x, best.y, best.theta - as_),
         ];
-        let mut round_best = best;
+        let mut round_best = None;
         let mut round_score = best_score;
-        for m in moves {
+        for (i, m) in moves.into_iter().enumerate() {
+            if last_move == Some(i ^ 1) {
+                continue;
+            }
             let sc = scan_score(field, m, hits);
             evaluations += 1;
             if sc > round_score {
                 round_score = sc;
-                round_best = m;
+                round_best = Some(i);
             }
         }
-        if round_score > best_score {
-            best = round_best;
+        if let Some(i) = round_best {
+            best = moves[i];
             best_score = round_score;
+            last_move = Some(i);
         } else {
+            last_move = None;
             ls *= 0.5;
             as_ *= 0.5;
             halvings += 1;

@@ -64,13 +64,18 @@ fn fast_floor(x: f32) -> f32 {
     }
 }
 
-/// One tile of field values in [0, 1].
+/// Field values are stored as `u16` fixed point: `value = stored / FIELD_SCALE`. Half the
+/// memory of `f32` keeps a scan's working set in the faster caches; the resolution
+/// (1.5·10⁻⁵) is far below the beam noise.
+const FIELD_SCALE: f32 = 65535.0;
+
+/// One tile of field values in [0, 1] (fixed point, see `FIELD_SCALE`).
 #[derive(Clone)]
-pub struct FieldTile([f32; TILE_CELLS]);
+pub struct FieldTile([u16; TILE_CELLS]);
 
 impl Default for FieldTile {
     fn default() -> Self {
-        FieldTile([0.0; TILE_CELLS])
+        FieldTile([0; TILE_CELLS])
     }
 }
 
@@ -79,8 +84,8 @@ impl Default for FieldTile {
 pub struct LikelihoodField {
     geometry: GridGeometry,
     radius: i32,
-    /// `(2r+1)²` kernel values, row-major, centre at `(r, r)`.
-    kernel: Arc<[f32]>,
+    /// `(2r+1)²` kernel values (fixed point), row-major, centre at `(r, r)`.
+    kernel: Arc<[u16]>,
     tiles: TileTable<FieldTile>,
 }
 
@@ -100,14 +105,14 @@ impl LikelihoodField {
         let radius = ((cfg.sigma_m * cfg.cutoff_sigmas / res).ceil() as i32).clamp(1, 32);
         let cutoff2 = (cfg.sigma_m * cfg.cutoff_sigmas).powi(2);
         let side = (2 * radius + 1) as usize;
-        let mut kernel = vec![0.0f32; side * side];
+        let mut kernel = vec![0u16; side * side];
         for dy in -radius..=radius {
             for dx in -radius..=radius {
                 let d2 = ((dx * dx + dy * dy) as f64) * res * res;
                 let v = if d2 <= cutoff2 {
-                    (-d2 / (2.0 * cfg.sigma_m * cfg.sigma_m)).exp() as f32
+                    ((-d2 / (2.0 * cfg.sigma_m * cfg.sigma_m)).exp() * FIELD_SCALE as f64).round() as u16
                 } else {
-                    0.0
+                    0
                 };
                 kernel[(dy + radius) as usize * side + (dx + radius) as usize] = v;
             }
@@ -219,7 +224,7 @@ impl LikelihoodField {
         let kernel = Arc::clone(&self.kernel);
         let side = 2 * r + 1;
         self.for_each_in_box(lo, hi, |t, x, y, o| {
-            let mut best = 0.0f32;
+            let mut best = 0u16;
             for q in occ.iter() {
                 let (dx, dy) = (x - q.x, y - q.y);
                 if dx.abs() <= r && dy.abs() <= r {
@@ -246,12 +251,20 @@ impl LikelihoodField {
         }
     }
 
+    /// Stored (fixed-point) value of one cell, as `f32`.
+    #[inline]
+    fn raw(&self, c: CellIndex) -> f32 {
+        self.tiles
+            .get(c.tile())
+            .map_or(0.0, |t| t.0[c.offset_in_tile()] as f32)
+    }
+
     /// Field value of one cell.
     #[inline]
     pub fn value(&self, c: CellIndex) -> f32 {
         self.tiles
             .get(c.tile())
-            .map_or(0.0, |t| t.0[c.offset_in_tile()])
+            .map_or(0.0, |t| t.0[c.offset_in_tile()] as f32 / FIELD_SCALE)
     }
 
     /// The field at a point given in cell units (`x / resolution`), bilinearly
@@ -271,21 +284,21 @@ impl LikelihoodField {
             match self.tiles.get(c.tile()) {
                 None => return 0.0,
                 Some(t) => {
-                    v00 = t.0[o];
-                    v10 = t.0[o + 1];
-                    v01 = t.0[o + TILE_SIZE];
-                    v11 = t.0[o + TILE_SIZE + 1];
+                    v00 = t.0[o] as f32;
+                    v10 = t.0[o + 1] as f32;
+                    v01 = t.0[o + TILE_SIZE] as f32;
+                    v11 = t.0[o + TILE_SIZE + 1] as f32;
                 }
             }
         } else {
-            v00 = self.value(c);
-            v10 = self.value(CellIndex::new(c.x + 1, c.y));
-            v01 = self.value(CellIndex::new(c.x, c.y + 1));
-            v11 = self.value(CellIndex::new(c.x + 1, c.y + 1));
+            v00 = self.raw(c);
+            v10 = self.raw(CellIndex::new(c.x + 1, c.y));
+            v01 = self.raw(CellIndex::new(c.x, c.y + 1));
+            v11 = self.raw(CellIndex::new(c.x + 1, c.y + 1));
         }
         let bottom = v00 + (v10 - v00) * ax;
         let top = v01 + (v11 - v01) * ax;
-        bottom + (top - bottom) * ay
+        (bottom + (top - bottom) * ay) * (1.0 / FIELD_SCALE)
     }
 
     /// Number of field tiles that exist.
@@ -299,7 +312,7 @@ impl LikelihoodField {
             + self
                 .tiles
                 .present()
-                .map(|t| (TILE_CELLS * 4) as f64 / Arc::strong_count(t) as f64)
+                .map(|t| std::mem::size_of::<FieldTile>() as f64 / Arc::strong_count(t) as f64)
                 .sum::<f64>()
     }
 
@@ -309,7 +322,7 @@ impl LikelihoodField {
         let mut b = 0;
         for t in self.tiles.present() {
             if seen.insert(Arc::as_ptr(t) as usize) {
-                b += (TILE_CELLS * 4) as u64;
+                b += std::mem::size_of::<FieldTile>() as u64;
             }
         }
         b
