@@ -1,5 +1,16 @@
 //! Reading and writing robot logs. The mapper consumes [`Scan`]s and never sees a file format.
 
+mod carmen;
+mod carmen_parse;
+mod carmen_writer;
+mod error;
+mod input;
 mod record;
+mod stats;
 
+pub use carmen::{read_all, CarmenReader, ReaderOptions, DEFAULT_OLD_FORMAT_MAX_RANGE_M};
+pub use carmen_writer::CarmenWriter;
+pub use error::{LineProblem, LogError};
+pub use input::{decompressing_reader, open_log, Compression};
 pub use record::{LaserGeometry, Param, Record, Scan, ScanSource};
+pub use stats::{LogStats, MessageCounts, NoReturnCounts, MAX_KEPT_WARNINGS};
