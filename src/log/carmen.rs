@@ -264,7 +264,7 @@ impl<R: BufRead> CarmenReader<R> {
     /// Reads and handles one line; `Ok(false)` at end of input.
     fn step(&mut self) -> Result<bool, LogError> {
         self.buf.clear();
-        let limit = self.opts.max_line_bytes as u64 + 1; // + the newline
+        let limit = (self.opts.max_line_bytes as u64).saturating_add(1); // + the newline
         let got = (&mut self.reader)
             .take(limit)
             .read_until(b'\n', &mut self.buf)
