@@ -110,7 +110,8 @@ impl LikelihoodField {
             for dx in -radius..=radius {
                 let d2 = ((dx * dx + dy * dy) as f64) * res * res;
                 let v = if d2 <= cutoff2 {
-                    ((-d2 / (2.0 * cfg.sigma_m * cfg.sigma_m)).exp() * FIELD_SCALE as f64).round() as u16
+                    ((-d2 / (2.0 * cfg.sigma_m * cfg.sigma_m)).exp() * FIELD_SCALE as f64).round()
+                        as u16
                 } else {
                     0
                 };
