@@ -11,6 +11,7 @@ pub mod geometry;
 pub mod grid;
 pub mod log;
 pub mod matching;
+pub mod output;
 pub mod render;
 pub mod sim;
 pub mod slam;

@@ -1,0 +1,155 @@
+//! Building the mapper's configuration: defaults, then the `--config` TOML file, then the
+//! flags; errors name the flag and the config key.
+
+use anyhow::{Context, Result};
+use clap::Args;
+use gridslam::filter::MapperConfig;
+use std::path::PathBuf;
+
+/// The filter's parameters as flags. Each overrides the config file's value.
+#[derive(Debug, Args, Default)]
+pub struct FilterFlags {
+    /// TOML file with any subset of the configuration (see the config.toml a run writes).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Number of particles [GMapping: particles] (default 30).
+    #[arg(long, short = 'p')]
+    pub particles: Option<usize>,
+    /// Seed of all randomness (default 0); same seed, same output for any thread count.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Cell size of the particles' maps in metres [GMapping: delta] (default 0.05).
+    #[arg(long, value_name = "M")]
+    pub resolution: Option<f64>,
+    /// Process a scan after this much travel, metres [GMapping: linearUpdate] (default 1.0).
+    #[arg(long, value_name = "M")]
+    pub linear_update: Option<f64>,
+    /// ... or this much rotation, radians [GMapping: angularUpdate] (default 0.5).
+    #[arg(long, value_name = "RAD")]
+    pub angular_update: Option<f64>,
+    /// Resample when Neff < this × particles [GMapping: resampleThreshold] (default 0.5).
+    #[arg(long, value_name = "FRACTION")]
+    pub resample_threshold: Option<f64>,
+    /// Returns beyond this are cut and only clear, metres [GMapping: maxUrange] (default 80).
+    #[arg(long, value_name = "M")]
+    pub max_usable_range: Option<f64>,
+    /// Odometry noise: translation per translation [GMapping: srr] (default 0.1).
+    #[arg(long)]
+    pub srr: Option<f64>,
+    /// Odometry noise: rotation per translation [GMapping: srt] (default 0.2).
+    #[arg(long)]
+    pub srt: Option<f64>,
+    /// Odometry noise: translation per rotation [GMapping: str] (default 0.1).
+    #[arg(long = "str")]
+    pub str_: Option<f64>,
+    /// Odometry noise: rotation per rotation [GMapping: stt] (default 0.2).
+    #[arg(long)]
+    pub stt: Option<f64>,
+    /// Matcher's first translational step, metres [GMapping: lstep] (default 0.05).
+    #[arg(long, value_name = "M")]
+    pub lstep: Option<f64>,
+    /// Matcher's first rotational step, radians [GMapping: astep] (default 0.05).
+    #[arg(long, value_name = "RAD")]
+    pub astep: Option<f64>,
+    /// Step halvings of the matcher [GMapping: iterations] (default 5).
+    #[arg(long)]
+    pub iterations: Option<u32>,
+    /// Matches scoring below this keep the odometry pose [GMapping: minimumScore] (default 0).
+    #[arg(long)]
+    pub minimum_score: Option<f64>,
+    /// Weight smoothing [GMapping: ogain] (default 3).
+    #[arg(long)]
+    pub ogain: Option<f64>,
+    /// Use every (N+1)-th beam for matching [GMapping: lskip] (default 0).
+    #[arg(long, value_name = "N")]
+    pub beam_skip: Option<usize>,
+    /// Sigma of the likelihood field, metres [GMapping: sigma] (default 0.05).
+    #[arg(long, value_name = "M")]
+    pub field_sigma: Option<f64>,
+    /// Do not refine every scan's pose against the final map (GMapping's behaviour).
+    #[arg(long)]
+    pub no_refine: bool,
+    /// Largest map side, metres (default 2000): a bound against garbage poses.
+    #[arg(long, value_name = "M")]
+    pub max_extent: Option<f64>,
+}
+
+/// Config key -> flag, for error messages.
+const FLAG_OF_KEY: &[(&str, &str)] = &[
+    ("particles", "--particles"),
+    ("resolution_m", "--resolution"),
+    ("max_usable_range_m", "--max-usable-range"),
+    ("linear_update_m", "--linear-update"),
+    ("angular_update_rad", "--angular-update"),
+    ("resample_threshold", "--resample-threshold"),
+    ("ogain", "--ogain"),
+    ("motion.srr", "--srr"),
+    ("motion.srt", "--srt"),
+    ("motion.str", "--str"),
+    ("motion.stt", "--stt"),
+    ("matcher.linear_step_m", "--lstep"),
+    ("matcher.angular_step_rad", "--astep"),
+    ("matcher.iterations", "--iterations"),
+    ("matcher.minimum_score", "--minimum-score"),
+    ("matcher.beam_skip", "--beam-skip"),
+    ("field.sigma_m", "--field-sigma"),
+    ("limits.max_extent_m", "--max-extent"),
+];
+
+impl FilterFlags {
+    /// Defaults, then the config file, then the flags; validated.
+    pub fn build(&self) -> Result<MapperConfig> {
+        let mut cfg = match &self.config {
+            None => MapperConfig::default(),
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("reading config file '{}'", path.display()))?;
+                toml::from_str(&text).with_context(|| {
+                    format!(
+                        "config file '{}' is not a valid gridslam config",
+                        path.display()
+                    )
+                })?
+            }
+        };
+        macro_rules! set {
+            ($flag:expr, $field:expr) => {
+                if let Some(v) = $flag {
+                    $field = v;
+                }
+            };
+        }
+        set!(self.particles, cfg.particles);
+        set!(self.seed, cfg.seed);
+        set!(self.resolution, cfg.resolution_m);
+        set!(self.linear_update, cfg.linear_update_m);
+        set!(self.angular_update, cfg.angular_update_rad);
+        set!(self.resample_threshold, cfg.resample_threshold);
+        set!(self.max_usable_range, cfg.max_usable_range_m);
+        set!(self.srr, cfg.motion.srr);
+        set!(self.srt, cfg.motion.srt);
+        set!(self.str_, cfg.motion.str_);
+        set!(self.stt, cfg.motion.stt);
+        set!(self.lstep, cfg.matcher.linear_step_m);
+        set!(self.astep, cfg.matcher.angular_step_rad);
+        set!(self.iterations, cfg.matcher.iterations);
+        set!(self.minimum_score, cfg.matcher.minimum_score);
+        set!(self.ogain, cfg.ogain);
+        set!(self.beam_skip, cfg.matcher.beam_skip);
+        set!(self.field_sigma, cfg.field.sigma_m);
+        set!(self.max_extent, cfg.limits.max_extent_m);
+        if self.no_refine {
+            cfg.refine.enabled = false;
+        }
+        if let Err(e) = cfg.validate() {
+            let msg = e.0;
+            let hint = FLAG_OF_KEY
+                .iter()
+                .find(|(key, _)| msg.starts_with(&format!("{key} ")))
+                .map(|(key, flag)| format!(" (set with {flag}, or `{key}` in the config file)"))
+                .unwrap_or_default();
+            anyhow::bail!("invalid configuration: {msg}{hint}");
+        }
+        Ok(cfg)
+    }
+}

@@ -1,0 +1,161 @@
+//! `gridslam map`: the particle filter on a log, with all outputs.
+
+use super::config::FilterFlags;
+use super::input::InputFlags;
+use super::memory::resident_bytes;
+use super::progress::progress_bar;
+use anyhow::{Context, Result};
+use clap::Args;
+use gridslam::export::StampedPose;
+use gridslam::filter::{MapperConfig, StepStats};
+use gridslam::log::{LogStats, NoReturnMarker};
+use gridslam::output::OutputDir;
+use gridslam::slam::{map_scans, Timings};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Map a log: writes map.pgm, map.yaml, map.png, trajectory.tum, stats.json, config.toml.
+#[derive(Debug, Args)]
+pub struct MapArgs {
+    /// CARMEN log (plain, .gz or .bz2, detected from the content).
+    pub log: PathBuf,
+    /// Output directory (created; an existing non-empty one needs --force).
+    #[arg(short, long, value_name = "DIR")]
+    pub output: PathBuf,
+    /// Overwrite gridslam's files in an existing output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// Cell size of the exported map, metres (default: the matching resolution).
+    #[arg(long, value_name = "M")]
+    pub map_resolution: Option<f64>,
+    /// Worker threads (default: all cores). The result does not depend on it.
+    #[arg(long, short = 'j')]
+    pub threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long, short = 'q')]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub input: InputFlags,
+    #[command(flatten)]
+    pub filter: FilterFlags,
+}
+
+/// A resident-memory sample taken during the run.
+#[derive(Debug, Serialize)]
+struct MemorySample {
+    scans_done: usize,
+    rss_bytes: u64,
+}
+
+/// stats.json.
+#[derive(Debug, Serialize)]
+struct RunStats<'a> {
+    gridslam_version: &'static str,
+    log: String,
+    scans: usize,
+    processed_scans: usize,
+    resampling_steps: usize,
+    odometry_glitches: usize,
+    particles: usize,
+    seed: u64,
+    threads: usize,
+    refined: bool,
+    no_return_marker_m: Option<f64>,
+    timings: Timings,
+    read_s: f64,
+    write_s: f64,
+    total_s: f64,
+    peak_rss_bytes: Option<u64>,
+    peak_map_bytes: u64,
+    memory_samples: Vec<MemorySample>,
+    log_stats: &'a LogStats,
+    steps: &'a [StepStats],
+}
+
+pub fn run(args: &MapArgs) -> Result<()> {
+    let t_start = Instant::now();
+    let cfg: MapperConfig = args.filter.build()?;
+    let map_resolution = args.map_resolution.unwrap_or(cfg.resolution_m);
+    anyhow::ensure!(
+        map_resolution.is_finite() && map_resolution > 0.0 && map_resolution <= 10.0,
+        "--map-resolution is {map_resolution}, must lie in (0, 10] metres"
+    );
+    let out = OutputDir::prepare(&args.output, args.force)?;
+    let log = args.input.load(&args.log)?;
+    if let Some(NoReturnMarker {
+        range_m, readings, ..
+    }) = log.marker
+    {
+        if !args.quiet {
+            eprintln!(
+                "no-return marker: {range_m} m ({readings} readings); override with --max-range"
+            );
+        }
+    }
+    let read_s = t_start.elapsed().as_secs_f64();
+    let bar = progress_bar(log.scans.len() as u64, "scans", args.quiet);
+    let mut samples = Vec::new();
+    let output = map_scans(&log.scans, &cfg, map_resolution, &mut |done| {
+        bar.set_position(done as u64);
+        if done % 500 == 0 || done == log.scans.len() {
+            if let Some((rss, _)) = resident_bytes() {
+                samples.push(MemorySample {
+                    scans_done: done,
+                    rss_bytes: rss,
+                });
+            }
+        }
+    })
+    .with_context(|| format!("mapping '{}'", args.log.display()))?;
+    bar.finish_and_clear();
+    let t_write = Instant::now();
+    let stamped: Vec<StampedPose> = log
+        .scans
+        .iter()
+        .zip(&output.poses)
+        .map(|(s, &pose)| StampedPose {
+            timestamp_s: s.timestamp_s,
+            pose,
+        })
+        .collect();
+    let image = output.map.to_image(10);
+    out.write_trajectory(&stamped)?;
+    out.write_map(&image, &output.poses)?;
+    out.write_toml("config.toml", &cfg)?;
+    let write_s = t_write.elapsed().as_secs_f64();
+    let stats = RunStats {
+        gridslam_version: env!("CARGO_PKG_VERSION"),
+        log: args.log.display().to_string(),
+        scans: log.scans.len(),
+        processed_scans: output.processed.len(),
+        resampling_steps: output.stats.iter().filter(|s| s.resampled).count(),
+        odometry_glitches: output.odometry_glitches,
+        particles: cfg.particles,
+        seed: cfg.seed,
+        threads: rayon::current_num_threads(),
+        refined: cfg.refine.enabled,
+        no_return_marker_m: log.marker.map(|m| m.range_m),
+        timings: output.timings,
+        read_s,
+        write_s,
+        total_s: t_start.elapsed().as_secs_f64(),
+        peak_rss_bytes: resident_bytes().map(|(_, peak)| peak),
+        peak_map_bytes: output.stats.iter().map(|s| s.map_bytes).max().unwrap_or(0),
+        memory_samples: samples,
+        log_stats: &log.stats,
+        steps: &output.stats,
+    };
+    out.write_json("stats.json", &stats)?;
+    if !args.quiet {
+        eprintln!(
+            "mapped {} scans ({} processed, {} resampling steps) in {:.2} s -> {}",
+            stats.scans,
+            stats.processed_scans,
+            stats.resampling_steps,
+            stats.total_s,
+            out.path().display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,90 @@
+//! The command-line interface: argument parsing and glue only; the work is in the library.
+
+pub mod config;
+pub mod eval;
+pub mod input;
+pub mod map;
+pub mod memory;
+pub mod progress;
+pub mod render;
+pub mod simulate;
+
+use clap::{Parser, Subcommand};
+
+/// Offline 2D occupancy-grid SLAM from laser logs (a GMapping-style particle filter).
+#[derive(Debug, Parser)]
+#[command(name = "gridslam", version, about, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Build a map and a trajectory from a CARMEN log.
+    Map(Box<map::MapArgs>),
+    /// Render the map implied by a log and a known trajectory.
+    Render(render::RenderArgs),
+    /// Simulate a log with ground truth from a world and a route.
+    Simulate(simulate::SimulateArgs),
+    /// Evaluate trajectories and maps.
+    #[command(subcommand)]
+    Eval(eval::EvalCommand),
+    /// Read a log and print what it holds.
+    Info {
+        /// CARMEN log.
+        log: std::path::PathBuf,
+        #[command(flatten)]
+        input: input::InputFlags,
+    },
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Map(args) => {
+            set_threads(args.threads)?;
+            map::run(&args)
+        }
+        Command::Render(args) => render::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
+        Command::Eval(cmd) => eval::run(&cmd),
+        Command::Info { log, input } => {
+            let loaded = input.load(&log)?;
+            println!("{}", loaded.stats);
+            if let Some(m) = loaded.marker {
+                println!(
+                    "no-return marker: {} m ({} readings, {:.2} %)",
+                    m.range_m,
+                    m.readings,
+                    100.0 * m.share
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+fn set_threads(threads: Option<usize>) -> anyhow::Result<()> {
+    if let Some(n) = threads {
+        anyhow::ensure!(
+            (1..=1024).contains(&n),
+            "--threads is {n}, must lie in [1, 1024]"
+        );
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| anyhow::anyhow!("cannot start {n} threads: {e}"))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn cli_definition_is_consistent() {
+        Cli::command().debug_assert();
+    }
+}

@@ -1,0 +1,88 @@
+//! `gridslam render`: the map a given trajectory implies.
+
+use super::input::InputFlags;
+use anyhow::{Context, Result};
+use clap::Args;
+use gridslam::export::read_tum;
+use gridslam::filter::MapperConfig;
+use gridslam::output::OutputDir;
+use gridslam::render::{render_map, RenderConfig};
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+/// Render the map of a log with known poses (e.g. ground truth or another tool's result).
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// CARMEN log.
+    pub log: PathBuf,
+    /// TUM trajectory: a pose per scan, matched to the scans by timestamp.
+    #[arg(long, value_name = "TUM")]
+    pub poses: PathBuf,
+    /// Output directory.
+    #[arg(short, long, value_name = "DIR")]
+    pub output: PathBuf,
+    /// Cell size of the map, metres.
+    #[arg(long, default_value_t = 0.05, value_name = "M")]
+    pub resolution: f64,
+    /// Returns beyond this are cut and only clear, metres.
+    #[arg(long, default_value_t = 80.0, value_name = "M")]
+    pub max_usable_range: f64,
+    /// Overwrite gridslam's files in an existing output directory.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub input: InputFlags,
+}
+
+pub fn run(args: &RenderArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.resolution.is_finite() && args.resolution > 0.0 && args.resolution <= 10.0,
+        "--resolution is {}, must lie in (0, 10] metres",
+        args.resolution
+    );
+    anyhow::ensure!(
+        args.max_usable_range.is_finite() && args.max_usable_range > 0.0,
+        "--max-usable-range is {}, must be a positive number of metres",
+        args.max_usable_range
+    );
+    let out = OutputDir::prepare(&args.output, args.force)?;
+    let log = args.input.load(&args.log)?;
+    let trajectory = read_tum(&args.poses)?;
+    // Match by timestamp (microseconds, as the logs write them); first pose wins.
+    let mut by_time = HashMap::new();
+    for p in &trajectory {
+        by_time
+            .entry((p.timestamp_s * 1e6).round() as i64)
+            .or_insert(p.pose);
+    }
+    let mut scans = Vec::new();
+    let mut poses = Vec::new();
+    for s in log.scans {
+        if let Some(&p) = by_time.get(&((s.timestamp_s * 1e6).round() as i64)) {
+            poses.push(p);
+            scans.push(s);
+        }
+    }
+    anyhow::ensure!(
+        !scans.is_empty(),
+        "no scan of '{}' has a pose in '{}' (poses are matched to scans by timestamp)",
+        args.log.display(),
+        args.poses.display()
+    );
+    let base = MapperConfig::default();
+    let cfg = RenderConfig {
+        resolution_m: args.resolution,
+        max_usable_range_m: args.max_usable_range,
+        sensor: base.sensor,
+        limits: base.limits,
+    };
+    let grid = render_map(&scans, &poses, &cfg).context("rendering the map")?;
+    out.write_map(&grid.to_image(10), &poses)?;
+    eprintln!(
+        "rendered {} scans ({} of the log had no pose) -> {}",
+        scans.len(),
+        log.stats.scans as usize - scans.len(),
+        out.path().display()
+    );
+    Ok(())
+}
