@@ -1,0 +1,280 @@
+//! Command-line tests: every subcommand on the bundled data, determinism across thread
+//! counts, and the errors a user sees.
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+
+fn maps(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("maps")
+        .join(name)
+}
+
+fn gridslam() -> Command {
+    Command::cargo_bin("gridslam").unwrap()
+}
+
+/// The first `lines` lines of the bundled office log, as a plain file.
+fn short_office_log(dir: &Path, lines: usize) -> PathBuf {
+    let f = std::fs::File::open(maps("office").join("log.clf.gz")).unwrap();
+    let r = std::io::BufReader::new(flate2::read::GzDecoder::new(f));
+    let path = dir.join("short.clf");
+    let mut out = std::fs::File::create(&path).unwrap();
+    for line in r.lines().take(lines) {
+        writeln!(out, "{}", line.unwrap()).unwrap();
+    }
+    path
+}
+
+#[test]
+fn map_writes_every_output_and_they_read_back() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let log = short_office_log(tmp.path(), 1200);
+    gridslam()
+        .args(["map", "-q", "--particles", "8", "-o"])
+        .arg(&out)
+        .arg(&log)
+        .assert()
+        .success();
+    for f in [
+        "map.pgm",
+        "map.yaml",
+        "map.png",
+        "trajectory.tum",
+        "stats.json",
+        "config.toml",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let map = gridslam::export::load_map(&out.join("map.yaml")).unwrap();
+    assert!(map.count(gridslam::export::CellState::Occupied) > 100);
+    let traj = gridslam::export::read_tum(&out.join("trajectory.tum")).unwrap();
+    let (scans, _, _) = gridslam::log::read_all(&log, &Default::default()).unwrap();
+    assert_eq!(traj.len(), scans.len(), "a pose for every scan");
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
+    assert_eq!(stats["scans"], scans.len());
+    assert_eq!(stats["particles"], 8);
+    assert!(!stats["steps"].as_array().unwrap().is_empty());
+    let cfg: gridslam::filter::MapperConfig =
+        toml::from_str(&std::fs::read_to_string(out.join("config.toml")).unwrap()).unwrap();
+    assert_eq!(cfg.particles, 8);
+    // The written config reproduces the run.
+    let again = tmp.path().join("again");
+    gridslam()
+        .args(["map", "-q", "--config"])
+        .arg(out.join("config.toml"))
+        .arg("-o")
+        .arg(&again)
+        .arg(&log)
+        .assert()
+        .success();
+    assert_eq!(
+        std::fs::read(out.join("trajectory.tum")).unwrap(),
+        std::fs::read(again.join("trajectory.tum")).unwrap()
+    );
+}
+
+#[test]
+fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let log = short_office_log(tmp.path(), 1600);
+    let run = |threads: &str| {
+        let out = tmp.path().join(format!("t{threads}"));
+        gridslam()
+            .args([
+                "map",
+                "-q",
+                "--seed",
+                "11",
+                "--particles",
+                "12",
+                "--threads",
+                threads,
+                "-o",
+            ])
+            .arg(&out)
+            .arg(&log)
+            .assert()
+            .success();
+        out
+    };
+    let (a, b) = (run("1"), run("2"));
+    for f in [
+        "map.pgm",
+        "map.yaml",
+        "map.png",
+        "trajectory.tum",
+        "config.toml",
+    ] {
+        assert!(
+            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+            "{f} differs between 1 and 2 threads"
+        );
+    }
+}
+
+#[test]
+fn an_existing_output_directory_needs_force() {
+    let tmp = tempfile::tempdir().unwrap();
+    let log = short_office_log(tmp.path(), 200);
+    let out = tmp.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("mine.txt"), "keep").unwrap();
+    gridslam()
+        .args(["map", "-q", "-o"])
+        .arg(&out)
+        .arg(&log)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("--force"));
+    assert!(!out.join("map.pgm").exists());
+    gridslam()
+        .args(["map", "-q", "--force", "--particles", "2", "-o"])
+        .arg(&out)
+        .arg(&log)
+        .assert()
+        .success();
+    assert!(out.join("map.pgm").exists());
+    assert_eq!(
+        std::fs::read_to_string(out.join("mine.txt")).unwrap(),
+        "keep"
+    );
+}
+
+#[test]
+fn render_simulate_and_eval_work_on_the_bundled_world() {
+    let tmp = tempfile::tempdir().unwrap();
+    let office = maps("office");
+    // simulate: same seed, same bytes.
+    let sim = |name: &str| {
+        let out = tmp.path().join(name);
+        gridslam()
+            .arg("simulate")
+            .arg(office.join("world.yaml"))
+            .arg("--route")
+            .arg(office.join("route.txt"))
+            .args(["--seed", "5", "-o"])
+            .arg(&out)
+            .assert()
+            .success();
+        out
+    };
+    let (s1, s2) = (sim("s1"), sim("s2"));
+    assert_eq!(
+        std::fs::read(s1.join("log.clf.gz")).unwrap(),
+        std::fs::read(s2.join("log.clf.gz")).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(s1.join("truth.tum")).unwrap(),
+        std::fs::read(s2.join("truth.tum")).unwrap()
+    );
+    // render with the true poses, then eval map against the world.
+    let r = tmp.path().join("render");
+    gridslam()
+        .arg("render")
+        .arg(s1.join("log.clf.gz"))
+        .arg("--poses")
+        .arg(s1.join("truth.tum"))
+        .arg("-o")
+        .arg(&r)
+        .assert()
+        .success();
+    let out = gridslam()
+        .args(["eval", "map", "--json"])
+        .arg(r.join("map.yaml"))
+        .arg(office.join("world.yaml"))
+        .assert()
+        .success();
+    let q: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    assert!(
+        q["precision"].as_f64().unwrap() > 0.95 && q["recall"].as_f64().unwrap() > 0.95,
+        "{q}"
+    );
+    // eval trajectory: the truth against itself is exact.
+    let out = gridslam()
+        .args(["eval", "trajectory", "--json"])
+        .arg(s1.join("truth.tum"))
+        .arg(s1.join("truth.tum"))
+        .assert()
+        .success();
+    let t: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    assert!(t["ate"]["rmse_m"].as_f64().unwrap() < 1e-9);
+    // eval relations: relations made from the truth itself give zero error.
+    let truth = gridslam::export::read_tum(&s1.join("truth.tum")).unwrap();
+    let mut rel = String::new();
+    for w in truth.windows(5).step_by(50) {
+        let d = w[0].pose.between(w[4].pose);
+        rel.push_str(&format!(
+            "{} {} {} {} 0 0 0 {}\n",
+            w[0].timestamp_s, w[4].timestamp_s, d.x, d.y, d.theta
+        ));
+    }
+    let rel_path = tmp.path().join("truth.relations");
+    std::fs::write(&rel_path, rel).unwrap();
+    gridslam()
+        .args(["eval", "relations"])
+        .arg(s1.join("truth.tum"))
+        .arg(&rel_path)
+        .assert()
+        .success()
+        .stdout(
+            predicate::str::contains("0 unmatched").or(predicate::str::contains("unmatched 0")),
+        );
+}
+
+#[test]
+fn info_reports_the_message_counts() {
+    gridslam()
+        .arg("info")
+        .arg(maps("office").join("log.clf.gz"))
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("1513"));
+}
+
+#[test]
+fn errors_name_the_file_line_or_flag() {
+    let tmp = tempfile::tempdir().unwrap();
+    gridslam()
+        .args(["map", "-q", "-o"])
+        .arg(tmp.path().join("o1"))
+        .arg(tmp.path().join("missing.clf"))
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("missing.clf"));
+    let bad = tmp.path().join("bad.clf");
+    std::fs::write(
+        &bad,
+        "ODOM 0 0 0 0 0 0 1.0 h 0\nFLASER 3 1.0 x 1.0 0 0 0 0 0 0 1.0 h 0\n",
+    )
+    .unwrap();
+    gridslam()
+        .args(["map", "-q", "-o"])
+        .arg(tmp.path().join("o2"))
+        .arg(&bad)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("line 2"));
+    let log = short_office_log(tmp.path(), 50);
+    gridslam()
+        .args(["map", "-q", "--particles", "0", "-o"])
+        .arg(tmp.path().join("o3"))
+        .arg(&log)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("--particles"));
+    gridslam()
+        .args(["map", "-q", "--resample-threshold", "1.5", "-o"])
+        .arg(tmp.path().join("o4"))
+        .arg(&log)
+        .assert()
+        .failure()
+        .stderr(
+            predicate::str::contains("--resample-threshold")
+                .and(predicate::str::contains("(0, 1]")),
+        );
+}

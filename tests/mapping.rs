@@ -1,0 +1,195 @@
+//! End-to-end tests of the library on the bundled simulated logs (maps/): rendering with
+//! true poses reproduces the world, the particle filter beats raw odometry by a factor of
+//! ten, and every particle's map is exactly what its own trajectory implies.
+
+use gridslam::eval::{
+    ate, evaluate_map, MapQualityOptions, MapQualityReport, DEFAULT_TIME_TOLERANCE_S,
+};
+use gridslam::export::{load_map, read_tum, OccupancyImage};
+use gridslam::filter::{Mapper, MapperConfig};
+use gridslam::log::{read_all, ReaderOptions, Scan};
+use gridslam::render::{render_map, RenderConfig};
+use gridslam::slam::map_scans;
+use gridslam::Pose2;
+use std::path::Path;
+
+struct Bundled {
+    scans: Vec<Scan>,
+    truth: Vec<(f64, Pose2)>,
+    world: OccupancyImage,
+}
+
+fn bundled(name: &str) -> Bundled {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("maps")
+        .join(name);
+    let (scans, _, _) = read_all(&dir.join("log.clf.gz"), &ReaderOptions::default()).unwrap();
+    let truth = read_tum(&dir.join("truth.tum"))
+        .unwrap()
+        .into_iter()
+        .map(|p| (p.timestamp_s, p.pose))
+        .collect();
+    let world = load_map(&dir.join("world.yaml")).unwrap();
+    Bundled {
+        scans,
+        truth,
+        world,
+    }
+}
+
+fn quality(map: &OccupancyImage, world: &OccupancyImage) -> MapQualityReport {
+    evaluate_map(map, world, MapQualityOptions { tolerance_m: None }).unwrap()
+}
+
+fn odometry_ate(b: &Bundled) -> f64 {
+    let odo: Vec<(f64, Pose2)> = b
+        .scans
+        .iter()
+        .map(|s| (s.timestamp_s, s.odometry))
+        .collect();
+    ate(&odo, &b.truth, DEFAULT_TIME_TOLERANCE_S)
+        .unwrap()
+        .rmse_m
+}
+
+#[test]
+fn rendering_with_true_poses_reproduces_the_world() {
+    for name in ["office", "loop"] {
+        let b = bundled(name);
+        let cfg = MapperConfig::default();
+        let poses: Vec<Pose2> = b.truth.iter().map(|&(_, p)| p).collect();
+        let grid = render_map(
+            &b.scans,
+            &poses,
+            &RenderConfig {
+                resolution_m: 0.05,
+                max_usable_range_m: cfg.max_usable_range_m,
+                sensor: cfg.sensor,
+                limits: cfg.limits,
+            },
+        )
+        .unwrap();
+        let q = quality(&grid.to_image(5), &b.world);
+        eprintln!("{name}: render with true poses: {q}");
+        assert!(
+            q.precision >= 0.95,
+            "{name}: rendered walls near true walls: {}",
+            q.precision
+        );
+        assert!(
+            q.recall >= 0.95,
+            "{name}: observed true walls rendered: {}",
+            q.recall
+        );
+    }
+}
+
+#[test]
+fn mapper_beats_odometry_tenfold_and_matches_the_world_on_both_bundled_logs() {
+    for name in ["office", "loop"] {
+        let b = bundled(name);
+        let cfg = MapperConfig::default();
+        let out = map_scans(&b.scans, &cfg, 0.05, &mut |_| {}).unwrap();
+        let est: Vec<(f64, Pose2)> = b
+            .scans
+            .iter()
+            .zip(&out.poses)
+            .map(|(s, &p)| (s.timestamp_s, p))
+            .collect();
+        let mapper_ate = ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
+            .unwrap()
+            .rmse_m;
+        let odo_ate = odometry_ate(&b);
+        let q = quality(&out.map.to_image(5), &b.world);
+        eprintln!("{name}: ATE {mapper_ate:.4} m vs odometry {odo_ate:.3} m; {q}");
+        assert!(
+            odo_ate > 1.0,
+            "{name}: the bundled log's odometry should drift by metres"
+        );
+        assert!(
+            mapper_ate < odo_ate / 10.0,
+            "{name}: ATE {mapper_ate} not below a tenth of {odo_ate}"
+        );
+        assert!(
+            q.precision >= 0.9 && q.recall >= 0.9,
+            "{name}: map vs world {q}"
+        );
+    }
+}
+
+#[test]
+fn every_particles_map_is_exactly_what_its_own_trajectory_implies() {
+    // After resampling, particles share tiles; a write through one must never show up in
+    // another. Each particle's grid must equal a fresh rendering of its own trajectory.
+    let b = bundled("office");
+    let cfg = MapperConfig {
+        particles: 8,
+        resample_threshold: 0.9, // resample often
+        ..Default::default()
+    };
+    let mut mapper = Mapper::new(cfg.clone()).unwrap();
+    let scans = &b.scans[..400];
+    for s in scans {
+        mapper.process(s).unwrap();
+    }
+    assert!(
+        mapper.stats().iter().filter(|s| s.resampled).count() >= 2,
+        "the test needs resampling"
+    );
+    let render_cfg = RenderConfig {
+        resolution_m: cfg.resolution_m,
+        max_usable_range_m: cfg.max_usable_range_m,
+        sensor: cfg.sensor,
+        limits: cfg.limits,
+    };
+    for (i, p) in mapper.particles().iter().enumerate() {
+        let path = p.trajectory.to_vec();
+        let own_scans: Vec<Scan> = path.iter().map(|&(k, _)| scans[k].clone()).collect();
+        let own_poses: Vec<Pose2> = path.iter().map(|&(_, pose)| pose).collect();
+        let expected = render_map(&own_scans, &own_poses, &render_cfg).unwrap();
+        assert_eq!(
+            expected.known_bounds(),
+            p.grid.known_bounds(),
+            "particle {i}"
+        );
+        let (lo, hi) = expected.known_bounds().unwrap();
+        for y in lo.y..=hi.y {
+            for x in lo.x..=hi.x {
+                let c = gridslam::grid::CellIndex::new(x, y);
+                assert_eq!(
+                    expected.log_odds(c),
+                    p.grid.log_odds(c),
+                    "particle {i} cell {c:?}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn refinement_does_not_make_the_trajectory_worse() {
+    let b = bundled("office");
+    let scans = &b.scans[..700];
+    let run = |refine: bool| {
+        let mut cfg = MapperConfig {
+            particles: 10,
+            ..Default::default()
+        };
+        cfg.refine.enabled = refine;
+        let out = map_scans(scans, &cfg, 0.05, &mut |_| {}).unwrap();
+        let est: Vec<(f64, Pose2)> = scans
+            .iter()
+            .zip(&out.poses)
+            .map(|(s, &p)| (s.timestamp_s, p))
+            .collect();
+        ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
+            .unwrap()
+            .rmse_m
+    };
+    let (with, without) = (run(true), run(false));
+    eprintln!("ATE with refinement {with:.4} m, without {without:.4} m");
+    assert!(
+        with <= without * 1.05,
+        "refined {with} vs unrefined {without}"
+    );
+}
