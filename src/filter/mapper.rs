@@ -65,11 +65,14 @@ pub struct StepStats {
     /// Mean number of score evaluations per match.
     pub mean_evaluations: f64,
     /// Bytes held by all particles' maps and fields together, each shared tile counted
-    /// once.
-    pub map_bytes: u64,
+    /// once; measured every `MAP_BYTES_EVERY` processed scans (it walks every tile).
+    pub map_bytes: Option<u64>,
     /// Wall time of the step, seconds.
     pub time_s: f64,
 }
+
+/// How often (in processed scans) [`StepStats::map_bytes`] is measured.
+pub const MAP_BYTES_EVERY: usize = 10;
 
 /// The particle filter. Feed it every scan of a log in order with [`Mapper::process`].
 pub struct Mapper {
@@ -244,7 +247,7 @@ impl Mapper {
             mean_score: 0.0,
             accepted_share: 0.0,
             mean_evaluations: 0.0,
-            map_bytes: self.map_bytes(),
+            map_bytes: Some(self.map_bytes()),
             time_s: t0.elapsed().as_secs_f64(),
         };
         self.stats.push(s.clone());
@@ -322,7 +325,7 @@ impl Mapper {
             mean_score: score_sum / n as f64,
             accepted_share: accepted as f64 / n as f64,
             mean_evaluations: evaluations as f64 / n as f64,
-            map_bytes: self.map_bytes(),
+            map_bytes: (self.stats.len() % MAP_BYTES_EVERY == 0).then(|| self.map_bytes()),
             time_s: t0.elapsed().as_secs_f64(),
         };
         self.stats.push(s.clone());
