@@ -8,6 +8,7 @@ use crate::log::Scan;
 use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
 use crate::render::{render_map, RenderConfig, RenderError};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Errors of a mapping run.
@@ -22,6 +23,9 @@ pub enum SlamError {
     /// No scans were given.
     #[error("no scans to map")]
     NoScans,
+    /// The run was cancelled (e.g. Ctrl-C) before it finished.
+    #[error("cancelled after {0} scans")]
+    Cancelled(usize),
 }
 
 /// What a mapping run produced.
@@ -99,6 +103,23 @@ pub fn map_scans(
     map_resolution_m: f64,
     progress: &mut dyn FnMut(usize),
 ) -> Result<SlamOutput, SlamError> {
+    map_scans_cancellable(
+        scans,
+        cfg,
+        map_resolution_m,
+        progress,
+        &AtomicBool::new(false),
+    )
+}
+
+/// [`map_scans`] that stops with [`SlamError::Cancelled`] soon after `cancel` is set.
+pub fn map_scans_cancellable(
+    scans: &[Scan],
+    cfg: &MapperConfig,
+    map_resolution_m: f64,
+    progress: &mut dyn FnMut(usize),
+    cancel: &AtomicBool,
+) -> Result<SlamOutput, SlamError> {
     if scans.is_empty() {
         return Err(SlamError::NoScans);
     }
@@ -106,6 +127,9 @@ pub fn map_scans(
     let t0 = Instant::now();
     let mut mapper = Mapper::new(cfg.clone())?;
     for (i, scan) in scans.iter().enumerate() {
+        if cancel.load(Ordering::Relaxed) {
+            return Err(SlamError::Cancelled(i));
+        }
         mapper.process(scan)?;
         progress(i + 1);
     }
@@ -125,6 +149,9 @@ pub fn map_scans(
     if cfg.refine.enabled {
         let mut grid = best.grid;
         for pass in 0..cfg.refine.passes.max(1) {
+            if cancel.load(Ordering::Relaxed) {
+                return Err(SlamError::Cancelled(scans.len()));
+            }
             if pass > 0 {
                 grid = render_map(scans, &poses, &render_cfg(cfg.resolution_m))?;
             }

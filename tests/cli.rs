@@ -278,3 +278,32 @@ fn errors_name_the_file_line_or_flag() {
                 .and(predicate::str::contains("(0, 1]")),
         );
 }
+
+#[test]
+fn ctrl_c_mid_run_leaves_no_output_behind() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let bin = assert_cmd::cargo::cargo_bin("gridslam");
+    let mut child = std::process::Command::new(bin)
+        .args(["map", "-q", "--particles", "200", "-o"])
+        .arg(&out)
+        .arg(maps("loop").join("log.clf.gz"))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let status = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !output.status.success(),
+        "an interrupted run must fail: {stderr}"
+    );
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    let left: Vec<_> = std::fs::read_dir(&out).unwrap().collect();
+    assert!(left.is_empty(), "files left behind: {left:?}");
+}

@@ -72,6 +72,9 @@ pub struct FilterFlags {
     /// Largest map side, metres (default 2000): a bound against garbage poses.
     #[arg(long, value_name = "M")]
     pub max_extent: Option<f64>,
+    /// Largest memory of all particles' maps together, MiB (default 8192).
+    #[arg(long, value_name = "MIB")]
+    pub max_map_memory: Option<f64>,
 }
 
 /// Config key -> flag, for error messages.
@@ -94,6 +97,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("matcher.beam_skip", "--beam-skip"),
     ("field.sigma_m", "--field-sigma"),
     ("limits.max_extent_m", "--max-extent"),
+    ("limits.max_map_memory_mib", "--max-map-memory"),
 ];
 
 impl FilterFlags {
@@ -138,6 +142,7 @@ impl FilterFlags {
         set!(self.beam_skip, cfg.matcher.beam_skip);
         set!(self.field_sigma, cfg.field.sigma_m);
         set!(self.max_extent, cfg.limits.max_extent_m);
+        set!(self.max_map_memory, cfg.limits.max_map_memory_mib);
         if self.no_refine {
             cfg.refine.enabled = false;
         }

@@ -4,13 +4,13 @@ use super::config::FilterFlags;
 use super::input::InputFlags;
 use super::memory::resident_bytes;
 use super::progress::progress_bar;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 use gridslam::export::StampedPose;
 use gridslam::filter::{MapperConfig, StepStats};
 use gridslam::log::{LogStats, NoReturnMarker};
 use gridslam::output::OutputDir;
-use gridslam::slam::{map_scans, Timings};
+use gridslam::slam::{map_scans_cancellable, SlamError, Timings};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -96,18 +96,32 @@ pub fn run(args: &MapArgs) -> Result<()> {
     let read_s = t_start.elapsed().as_secs_f64();
     let bar = progress_bar(log.scans.len() as u64, "scans", args.quiet);
     let mut samples = Vec::new();
-    let output = map_scans(&log.scans, &cfg, map_resolution, &mut |done| {
-        bar.set_position(done as u64);
-        if done % 500 == 0 || done == log.scans.len() {
-            if let Some((rss, _)) = resident_bytes() {
-                samples.push(MemorySample {
-                    scans_done: done,
-                    rss_bytes: rss,
-                });
+    let cancel = super::interrupt::flag();
+    let output = map_scans_cancellable(
+        &log.scans,
+        &cfg,
+        map_resolution,
+        &mut |done| {
+            bar.set_position(done as u64);
+            if done % 500 == 0 || done == log.scans.len() {
+                if let Some((rss, _)) = resident_bytes() {
+                    samples.push(MemorySample {
+                        scans_done: done,
+                        rss_bytes: rss,
+                    });
+                }
             }
-        }
-    })
-    .with_context(|| format!("mapping '{}'", args.log.display()))?;
+        },
+        cancel,
+    )
+    .map_err(|e| match e {
+        SlamError::Cancelled(n) => anyhow::anyhow!(
+            "interrupted after {n} of {} scans; nothing was written to '{}'",
+            log.scans.len(),
+            args.output.display()
+        ),
+        e => anyhow::Error::new(e).context(format!("mapping '{}'", args.log.display())),
+    })?;
     bar.finish_and_clear();
     let t_write = Instant::now();
     let stamped: Vec<StampedPose> = log

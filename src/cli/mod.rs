@@ -3,6 +3,7 @@
 pub mod config;
 pub mod eval;
 pub mod input;
+pub mod interrupt;
 pub mod map;
 pub mod memory;
 pub mod progress;

@@ -121,6 +121,11 @@ impl MapperConfig {
         pos("ogain", self.ogain, 1.0e6)?;
         pos("max_odometry_step_m", self.max_odometry_step_m, 1.0e6)?;
         pos("limits.max_extent_m", self.limits.max_extent_m, 1.0e6)?;
+        pos(
+            "limits.max_map_memory_mib",
+            self.limits.max_map_memory_mib,
+            1.0e7,
+        )?;
         if self.refine.passes > 10 {
             return e(format!(
                 "refine.passes is {}, must lie in [0, 10]",
@@ -171,6 +176,40 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("resolution_m"));
+    }
+
+    #[test]
+    fn a_memory_limit_too_small_for_the_maps_stops_the_run_with_a_clear_error() {
+        use crate::filter::{Mapper, MapperError};
+        use crate::geometry::Pose2;
+        use crate::log::{LaserGeometry, Scan, ScanSource};
+        let mut cfg = MapperConfig {
+            particles: 4,
+            ..Default::default()
+        };
+        cfg.limits.max_map_memory_mib = 0.01;
+        let mut mapper = Mapper::new(cfg).unwrap();
+        let scan = |i: usize| Scan {
+            ranges: vec![3.0; 180],
+            geometry: LaserGeometry::for_old_format(180, 81.83),
+            laser_offset: Pose2::IDENTITY,
+            odometry: Pose2::new(i as f64 * 2.0, 0.0, 0.0),
+            timestamp_s: i as f64,
+            logger_timestamp_s: i as f64,
+            host: String::new(),
+            source: ScanSource::Flaser,
+            line: i as u64 + 1,
+        };
+        let mut result = Ok(None);
+        for i in 0..30 {
+            result = mapper.process(&scan(i));
+            if result.is_err() {
+                break;
+            }
+        }
+        let err = result.unwrap_err();
+        assert!(matches!(err, MapperError::MemoryLimit { .. }));
+        assert!(err.to_string().contains("--max-map-memory"), "{err}");
     }
 
     #[test]

@@ -35,6 +35,20 @@ pub enum MapperError {
         /// What the grid said.
         source: GridError,
     },
+    /// The particles' maps grew past the memory limit.
+    #[error(
+        "scan {scan_index}: the particles' maps hold {used_mib:.0} MiB, beyond the limit of \
+         {limit_mib:.0} MiB (limits.max_map_memory_mib, --max-map-memory); use fewer particles \
+         or a coarser --resolution, or raise the limit"
+    )]
+    MemoryLimit {
+        /// Index of the scan in the log (0-based).
+        scan_index: usize,
+        /// Memory the maps hold, MiB.
+        used_mib: f64,
+        /// The configured limit, MiB.
+        limit_mib: f64,
+    },
     /// A scan's odometry is not finite.
     #[error("scan {scan_index} (log line {line}): odometry pose is not finite")]
     BadOdometry {
@@ -316,6 +330,17 @@ impl Mapper {
             }
             self.particles = next;
         }
+        let map_bytes = (self.stats.len() % MAP_BYTES_EVERY == 0).then(|| self.map_bytes());
+        if let Some(b) = map_bytes {
+            let used_mib = b as f64 / (1024.0 * 1024.0);
+            if used_mib > self.cfg.limits.max_map_memory_mib {
+                return Err(MapperError::MemoryLimit {
+                    scan_index: k,
+                    used_mib,
+                    limit_mib: self.cfg.limits.max_map_memory_mib,
+                });
+            }
+        }
         let s = StepStats {
             scan_index: k,
             timestamp_s: scan.timestamp_s,
@@ -325,7 +350,7 @@ impl Mapper {
             mean_score: score_sum / n as f64,
             accepted_share: accepted as f64 / n as f64,
             mean_evaluations: evaluations as f64 / n as f64,
-            map_bytes: (self.stats.len() % MAP_BYTES_EVERY == 0).then(|| self.map_bytes()),
+            map_bytes,
             time_s: t0.elapsed().as_secs_f64(),
         };
         self.stats.push(s.clone());

@@ -16,12 +16,16 @@ use std::sync::Arc;
 pub struct MapLimits {
     /// Largest side of the mapped area, metres (in x and in y separately).
     pub max_extent_m: f64,
+    /// Largest memory all particles' maps together may hold, MiB (checked by the mapper
+    /// every few processed scans; shared tiles counted once).
+    pub max_map_memory_mib: f64,
 }
 
 impl Default for MapLimits {
     fn default() -> Self {
         MapLimits {
             max_extent_m: 2000.0,
+            max_map_memory_mib: 8192.0,
         }
     }
 }
