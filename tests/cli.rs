@@ -284,7 +284,7 @@ fn ctrl_c_mid_run_leaves_no_output_behind() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     let bin = assert_cmd::cargo::cargo_bin("gridslam");
-    let mut child = std::process::Command::new(bin)
+    let child = std::process::Command::new(bin)
         .args(["map", "-q", "--particles", "200", "-o"])
         .arg(&out)
         .arg(maps("loop").join("log.clf.gz"))
