@@ -76,6 +76,8 @@ pub struct WorldBeam {
 pub struct InsertScratch {
     hit: Vec<u64>,
     seen: Vec<u64>,
+    block_of_tile: Vec<u32>,
+    touched: Vec<TileIndex>,
     ends: Vec<(CellIndex, bool)>,
     /// Cells whose occupied state changed in the last insertion.
     pub flipped: Vec<CellIndex>,
@@ -234,68 +236,73 @@ impl TiledGrid {
         }
         self.ensure_covers(lo, hi)?;
         // Phase 1: decide the update of every cell, at most one per cell, in two bitmaps
-        // over the tiles of the bounding box. They are indexed tile-major (tile, offset in
-        // tile) so that phase 2 meets the cells grouped by tile.
+        // with one 64-word block per tile the scan touches (blocks are handed out on first
+        // touch, so long beams through open space cost only the tiles they cross). Phase 2
+        // then meets the cells grouped by tile.
+        const WORDS: usize = TILE_CELLS / 64;
         let (tlo, thi) = (lo.tile(), hi.tile());
         let tw = (thi.x - tlo.x + 1) as usize;
-        let words = tw * (thi.y - tlo.y + 1) as usize * (TILE_CELLS / 64);
-        let idx = |c: CellIndex| {
-            let t = c.tile();
-            (((t.y - tlo.y) as usize * tw + (t.x - tlo.x) as usize)
-                << (2 * super::cell::TILE_SHIFT))
-                | c.offset_in_tile()
-        };
         let InsertScratch {
             hit: hit_bits,
             seen,
             ends,
             flipped,
+            block_of_tile,
+            touched,
         } = scratch;
+        block_of_tile.clear();
+        block_of_tile.resize(tw * (thi.y - tlo.y + 1) as usize, u32::MAX);
+        touched.clear();
         hit_bits.clear();
-        hit_bits.resize(words, 0);
         seen.clear();
-        seen.resize(words, 0);
+        let mut bit_of = |c: CellIndex, hit_bits: &mut Vec<u64>, seen: &mut Vec<u64>| {
+            let t = c.tile();
+            let lt = (t.y - tlo.y) as usize * tw + (t.x - tlo.x) as usize;
+            let mut block = block_of_tile[lt];
+            if block == u32::MAX {
+                block = touched.len() as u32;
+                block_of_tile[lt] = block;
+                touched.push(t);
+                hit_bits.resize(hit_bits.len() + WORDS, 0);
+                seen.resize(seen.len() + WORDS, 0);
+            }
+            block as usize * TILE_CELLS + c.offset_in_tile()
+        };
         for &(c, hit) in ends.iter() {
             if hit {
-                let i = idx(c);
+                let i = bit_of(c, hit_bits, seen);
                 hit_bits[i >> 6] |= 1 << (i & 63);
                 seen[i >> 6] |= 1 << (i & 63);
             }
         }
         for &(end, _) in ends.iter() {
             for_each_cell_on_line(o, end, |c| {
-                let i = idx(c);
+                let i = bit_of(c, hit_bits, seen);
                 seen[i >> 6] |= 1 << (i & 63);
             });
         }
         // Phase 2: apply, one tile at a time (one copy-on-write check per tile).
         let u = self.update;
-        for (w, &bits) in seen.iter().enumerate() {
-            if bits == 0 {
-                continue;
-            }
-            let lt = (w * 64) >> (2 * super::cell::TILE_SHIFT);
-            let ti = TileIndex {
-                x: tlo.x + (lt % tw) as i32,
-                y: tlo.y + (lt / tw) as i32,
-            };
+        for (block, &ti) in touched.iter().enumerate() {
             let tile = self
                 .tiles
                 .get_mut(ti)
                 .expect("insert_scan: ensure_covers covered the bounding box");
-            let mut rest = bits;
-            while rest != 0 {
-                let b = rest.trailing_zeros() as usize;
-                rest &= rest - 1;
-                let offset = (w * 64 + b) & (TILE_CELLS - 1);
-                let l = tile.log_odds(offset);
-                let nl = if hit_bits[w] & (1 << b) != 0 {
-                    u.apply_hit(l)
-                } else {
-                    u.apply_miss(l)
-                };
-                if tile.set(offset, nl) {
-                    flipped.push(ti.cell(offset % TILE_SIZE, offset / TILE_SIZE));
+            for w in block * WORDS..(block + 1) * WORDS {
+                let mut rest = seen[w];
+                while rest != 0 {
+                    let b = rest.trailing_zeros() as usize;
+                    rest &= rest - 1;
+                    let offset = (w - block * WORDS) * 64 + b;
+                    let l = tile.log_odds(offset);
+                    let nl = if hit_bits[w] & (1 << b) != 0 {
+                        u.apply_hit(l)
+                    } else {
+                        u.apply_miss(l)
+                    };
+                    if tile.set(offset, nl) {
+                        flipped.push(ti.cell(offset % TILE_SIZE, offset / TILE_SIZE));
+                    }
                 }
             }
         }
