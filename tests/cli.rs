@@ -307,3 +307,38 @@ fn ctrl_c_mid_run_leaves_no_output_behind() {
     let left: Vec<_> = std::fs::read_dir(&out).unwrap().collect();
     assert!(left.is_empty(), "files left behind: {left:?}");
 }
+
+#[test]
+fn a_full_disk_is_a_clear_error_and_leaves_no_partial_file() {
+    // A 64 KiB tmpfs stands in for a full disk. Mounting needs root (CI runs as root);
+    // elsewhere the unit test of the atomic writer covers the error mapping.
+    let tmp = tempfile::tempdir().unwrap();
+    let mnt = tmp.path().join("tiny");
+    std::fs::create_dir(&mnt).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
+        .arg(&mnt)
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !mounted {
+        eprintln!("skipped: cannot mount a tmpfs here (not root?)");
+        return;
+    }
+    let log = short_office_log(tmp.path(), 1500);
+    let out = mnt.join("out");
+    let result = gridslam()
+        .args(["map", "-q", "--particles", "2", "-o"])
+        .arg(&out)
+        .arg(&log)
+        .assert();
+    let left: Vec<String> = std::fs::read_dir(&out)
+        .map(|d| d.map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default();
+    let _ = std::process::Command::new("umount").arg(&mnt).status();
+    result.failure().stderr(predicate::str::contains("disk full"));
+    assert!(
+        left.iter().all(|f| !f.starts_with(".tmp") && f != "map.pgm"),
+        "partial files left: {left:?}"
+    );
+}

@@ -378,6 +378,54 @@ impl Mapper {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::log::{LaserGeometry, ScanSource};
+
+    fn corridor_scan(i: usize, odometry: Pose2) -> Scan {
+        // A robot in a 4 m wide corridor along x: walls at y = ±2.
+        let geometry = LaserGeometry::for_old_format(180, 81.83);
+        let ranges = (0..180)
+            .map(|b| {
+                let s = geometry.beam_angle(b).sin().abs();
+                if s > 0.05 {
+                    (2.0 / s).min(30.0)
+                } else {
+                    81.83
+                }
+            })
+            .collect();
+        Scan {
+            ranges,
+            geometry,
+            laser_offset: Pose2::IDENTITY,
+            odometry,
+            timestamp_s: i as f64,
+            logger_timestamp_s: i as f64,
+            host: String::new(),
+            source: ScanSource::Flaser,
+            line: i as u64 + 1,
+        }
+    }
+
+    #[test]
+    fn an_odometry_jump_is_taken_as_no_motion_and_counted() {
+        let mut m = Mapper::new(MapperConfig {
+            particles: 3,
+            ..Default::default()
+        })
+        .unwrap();
+        for i in 0..5 {
+            m.process(&corridor_scan(i, Pose2::new(0.0, 0.0, 0.0))).unwrap();
+        }
+        // The odometry jumps 50 m sideways (a glitch), the robot did not move.
+        m.process(&corridor_scan(5, Pose2::new(0.0, 50.0, 0.0))).unwrap();
+        assert_eq!(m.odometry_glitches(), 1);
+        for p in m.particles() {
+            assert!(p.pose.translation_norm() < 1e-9, "{:?}", p.pose);
+        }
+        // Motion after the jump is relative to the new odometry frame and still applies.
+        m.process(&corridor_scan(6, Pose2::new(0.1, 50.0, 0.0))).unwrap();
+        assert_eq!(m.odometry_glitches(), 1);
+    }
 
     #[test]
     fn streams_differ_by_step_and_slot_and_repeat_for_the_same_inputs() {
