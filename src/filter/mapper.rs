@@ -72,6 +72,9 @@ pub struct StepStats {
 }
 
 /// The particle filter. Feed it every scan of a log in order with [`Mapper::process`].
+/// Cloning is cheap (the particles' maps, fields and trajectories are shared) and gives an
+/// independent filter: processing a scan on the clone leaves the original unchanged.
+#[derive(Clone)]
 pub struct Mapper {
     cfg: MapperConfig,
     particles: Vec<Particle>,
@@ -358,5 +361,43 @@ mod tests {
         assert_ne!(a, stream(1, 2, 4).gen::<u64>());
         assert_ne!(a, stream(1, 3, 3).gen::<u64>());
         assert_ne!(a, stream(2, 2, 3).gen::<u64>());
+    }
+
+    #[test]
+    fn cloned_mapper_processes_on_its_own_and_repeats_the_original() {
+        let route = crate::sim::Route::new(crate::sim::office_route()).unwrap();
+        let sim = crate::sim::simulate(
+            &crate::sim::office_world(),
+            &route,
+            &crate::sim::SimConfig::default(),
+        )
+        .unwrap();
+        let cfg = MapperConfig {
+            particles: 3,
+            ..Default::default()
+        };
+        let mut a = Mapper::new(cfg).unwrap();
+        for scan in &sim.scans[..60] {
+            a.process(scan).unwrap();
+        }
+        let before = a.stats().len();
+        let pose_before = a.particles()[0].pose;
+        let mut b = a.clone();
+        let mut processed = 0;
+        for scan in &sim.scans[60..120] {
+            processed += b.process(scan).unwrap().is_some() as usize;
+        }
+        assert!(processed > 0, "the clone processed at least one scan");
+        assert_eq!(a.stats().len(), before, "original's history unchanged");
+        assert_eq!(
+            a.particles()[0].pose,
+            pose_before,
+            "original's particles unchanged"
+        );
+        for scan in &sim.scans[60..120] {
+            a.process(scan).unwrap();
+        }
+        assert_eq!(a.particles()[0].pose, b.particles()[0].pose);
+        assert_eq!(a.best_index(), b.best_index());
     }
 }
