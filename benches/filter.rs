@@ -12,8 +12,11 @@
 //!   very same work). A clone shares every tile with the warm filter, so every tile the step
 //!   writes is copied first: this is the cost of a step right after a resampling, when the
 //!   particles share their tiles anyway; a step on tiles a particle owns alone is cheaper by
-//!   that copying (see `grid/insert_scan_into_fresh_clone` and
-//!   `matching/field_update_after_clone` for its size per particle). Throughput: particles.
+//!   that copying. The fixture line printed before the bench says how much is copied (at
+//!   the default scan: ~14 grid and ~14 field tiles per particle, ~13 MiB in all); the copy
+//!   runs from and into memory that is not in cache, so it costs far more per tile than
+//!   `grid/insert_scan_into_fresh_clone` (which copies the same few tiles, hot, every
+//!   iteration) suggests. Throughput: particles.
 //! - `step_30_particles_replayed`: the same step, but each iteration's filter is rebuilt by
 //!   replaying the log from its first scan (untimed), so its tiles are shared exactly as in
 //!   a real run and the figure carries no extra copying. Fewer samples (the replay takes
@@ -25,7 +28,9 @@ mod common;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use gridslam::filter::{low_variance_resample, normalized_weights, Mapper, MapperConfig};
+use gridslam::log::Scan;
 use rand::{Rng, SeedableRng};
+use std::collections::HashSet;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
@@ -56,15 +61,18 @@ fn step_bench(c: &mut Criterion) {
     }
     let warm_s = t0.elapsed().as_secs_f64();
     let step = probe.stats().last().cloned().expect("a processed step");
+    let (grid_copies, field_copy_bytes) = copies_of_one_step(&warm, &log.scans[next]);
     eprintln!(
         "filter fixture: warm-up over {next} scans ({} processed) took {warm_s:.2} s; the \
          timed step is scan {next}: Neff {:.1}, resampled {}, {:.1} evaluations per match, \
-         {:.1} MiB of maps",
+         {:.1} MiB of maps; on a clone it copies {grid_copies} grid tiles and {:.1} MiB of \
+         field tiles",
         warm.stats().len(),
         step.neff,
         step.resampled,
         step.mean_evaluations,
-        step.map_bytes as f64 / (1024.0 * 1024.0)
+        step.map_bytes as f64 / (1024.0 * 1024.0),
+        field_copy_bytes as f64 / (1024.0 * 1024.0)
     );
 
     let mut group = c.benchmark_group("filter");
@@ -110,6 +118,31 @@ fn step_bench(c: &mut Criterion) {
         )
     });
     group.finish();
+}
+
+/// Grid tiles and field bytes that processing `scan` on a clone of `warm` copies (all
+/// particles together, each copy counted once).
+fn copies_of_one_step(warm: &Mapper, scan: &Scan) -> (usize, u64) {
+    let mut m = warm.clone();
+    m.process(scan).expect("the simulated log maps");
+    let mut grid_copies = 0;
+    for (before, after) in warm.particles().iter().zip(m.particles()) {
+        grid_copies += after
+            .grid
+            .tiles()
+            .filter(|(t, _)| !after.grid.shares_tile_with(&before.grid, *t))
+            .count();
+    }
+    let mut seen = HashSet::new();
+    for p in warm.particles() {
+        p.field.unique_bytes(&mut seen);
+    }
+    let field_bytes = m
+        .particles()
+        .iter()
+        .map(|p| p.field.unique_bytes(&mut seen))
+        .sum();
+    (grid_copies, field_bytes)
 }
 
 fn resampling_bench(c: &mut Criterion) {

@@ -8,6 +8,10 @@
 //!
 //! Throughput: for insertion, cell visits of the ray caster (the sum of the Bresenham lengths
 //! of the beams); for cloning, tiles.
+//!
+//! `insert_scan_into_fresh_clone` copies the same dozen tiles every iteration, so source and
+//! destination are in cache: it is the lower bound of the copy-on-write cost. Spread over 30
+//! particles' maps the copies miss the cache (see the `filter` bench).
 
 mod common;
 

@@ -33,12 +33,8 @@ fn main() -> ExitCode {
     match run(log_path, out_dir) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
+            // gridslam's errors already include their cause in the message.
             eprintln!("error: {e}");
-            let mut source = e.source();
-            while let Some(s) = source {
-                eprintln!("  caused by: {s}");
-                source = s.source();
-            }
             ExitCode::FAILURE
         }
     }
