@@ -71,7 +71,7 @@ fn step_bench(c: &mut Criterion) {
         step.neff,
         step.resampled,
         step.mean_evaluations,
-        step.map_bytes as f64 / (1024.0 * 1024.0),
+        warm.map_bytes() as f64 / (1024.0 * 1024.0),
         field_copy_bytes as f64 / (1024.0 * 1024.0)
     );
 

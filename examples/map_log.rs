@@ -11,7 +11,7 @@
 
 use gridslam::export::{save_map, write_tum, StampedPose};
 use gridslam::filter::MapperConfig;
-use gridslam::log::{read_all, ReaderOptions};
+use gridslam::log::{detect_no_return_range, read_all, set_max_range, ReaderOptions};
 use gridslam::slam::map_scans;
 use std::error::Error;
 use std::path::PathBuf;
@@ -50,7 +50,12 @@ fn run(log_path: PathBuf, out_dir: PathBuf) -> Result<(), Box<dyn Error>> {
     })?;
 
     let t0 = Instant::now();
-    let (scans, _params, stats) = read_all(&log_path, &ReaderOptions::default())?;
+    let (mut scans, _params, stats) = read_all(&log_path, &ReaderOptions::default())?;
+    // Old-format logs do not say what "no return" reads as (Intel 81.83 m, ACES 50 m):
+    // take the log's largest reading if it repeats often.
+    if let Some(marker) = detect_no_return_range(&scans) {
+        set_max_range(&mut scans, marker.range_m);
+    }
     println!(
         "read {}: {} scans from {} lines in {:.2} s",
         log_path.display(),

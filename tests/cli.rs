@@ -333,12 +333,18 @@ fn a_full_disk_is_a_clear_error_and_leaves_no_partial_file() {
         .arg(&log)
         .assert();
     let left: Vec<String> = std::fs::read_dir(&out)
-        .map(|d| d.map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect())
+        .map(|d| {
+            d.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect()
+        })
         .unwrap_or_default();
     let _ = std::process::Command::new("umount").arg(&mnt).status();
-    result.failure().stderr(predicate::str::contains("disk full"));
+    result
+        .failure()
+        .stderr(predicate::str::contains("disk full"));
     assert!(
-        left.iter().all(|f| !f.starts_with(".tmp") && f != "map.pgm"),
+        left.iter()
+            .all(|f| !f.starts_with(".tmp") && f != "map.pgm"),
         "partial files left: {left:?}"
     );
 }

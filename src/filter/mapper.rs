@@ -417,16 +417,19 @@ mod tests {
         })
         .unwrap();
         for i in 0..5 {
-            m.process(&corridor_scan(i, Pose2::new(0.0, 0.0, 0.0))).unwrap();
+            m.process(&corridor_scan(i, Pose2::new(0.0, 0.0, 0.0)))
+                .unwrap();
         }
         // The odometry jumps 50 m sideways (a glitch), the robot did not move.
-        m.process(&corridor_scan(5, Pose2::new(0.0, 50.0, 0.0))).unwrap();
+        m.process(&corridor_scan(5, Pose2::new(0.0, 50.0, 0.0)))
+            .unwrap();
         assert_eq!(m.odometry_glitches(), 1);
         for p in m.particles() {
             assert!(p.pose.translation_norm() < 1e-9, "{:?}", p.pose);
         }
         // Motion after the jump is relative to the new odometry frame and still applies.
-        m.process(&corridor_scan(6, Pose2::new(0.1, 50.0, 0.0))).unwrap();
+        m.process(&corridor_scan(6, Pose2::new(0.1, 50.0, 0.0)))
+            .unwrap();
         assert_eq!(m.odometry_glitches(), 1);
     }
 
