@@ -14,5 +14,6 @@ pub mod matching;
 pub mod render;
 pub mod sim;
 pub mod slam;
+pub mod sweep;
 
 pub use geometry::{wrap_angle, Point2, Pose2};
