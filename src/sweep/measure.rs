@@ -30,7 +30,15 @@ pub(crate) fn process_cpu_time_s() -> Option<f64> {
 
 /// Resets the process's peak resident set size to its current size. The error says why it
 /// could not (not Linux, or `/proc/self/clear_refs` not writable).
+///
+/// With glibc, memory freed by earlier runs is first handed back to the system
+/// (`malloc_trim`), so that it does not count as resident in the next run's peak.
 pub(crate) fn reset_peak_rss() -> Result<(), String> {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only releases free heap pages; it has no preconditions.
+    unsafe {
+        libc::malloc_trim(0);
+    }
     #[cfg(target_os = "linux")]
     {
         std::fs::write("/proc/self/clear_refs", "5").map_err(|e| {

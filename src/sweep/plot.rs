@@ -159,30 +159,37 @@ fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     (lo / 1.5)..(hi * 1.5)
 }
 
-/// The values 1, 2, 5 times a power of ten inside `range` (both ends positive).
-fn ticks_1_2_5(range: &std::ops::Range<f64>) -> Vec<f64> {
-    let mut out = Vec::new();
+/// Tick values inside `range` (both ends positive): 1, 2 and 5 times the powers of ten, or
+/// finer steps when that gives fewer than 3 ticks.
+fn log_ticks(range: &std::ops::Range<f64>) -> Vec<f64> {
     let first = range.start.log10().floor() as i32;
     let last = range.end.log10().ceil() as i32;
-    for e in first..=last {
-        for m in [1.0, 2.0, 5.0] {
-            let v = m * 10f64.powi(e);
-            if v >= range.start && v <= range.end {
-                out.push(v);
-            }
-        }
+    let with = |mantissas: &[f64]| -> Vec<f64> {
+        (first..=last)
+            .flat_map(|e| mantissas.iter().map(move |m| m * 10f64.powi(e)))
+            .filter(|v| *v >= range.start && *v <= range.end)
+            .collect()
+    };
+    let coarse = with(&[1.0, 2.0, 5.0]);
+    if coarse.len() >= 3 {
+        return coarse;
     }
-    out
+    with(&[1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
 }
 
-/// A tick value with as many decimals as its magnitude needs: 0.05, 0.2, 2, 500.
+/// A tick value with the decimals it needs and no trailing zeros: 0.05, 0.025, 2, 500.
 fn tick_label(v: f64) -> String {
     let decimals = if v > 0.0 {
-        (-(v.log10().floor())).max(0.0) as usize
+        (-(v.log10().floor())).max(0.0) as usize + 2
     } else {
         0
     };
-    format!("{v:.decimals$}")
+    let s = format!("{v:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
 }
 
 fn draw_panel<DB: DrawingBackend>(
@@ -199,7 +206,7 @@ fn draw_panel<DB: DrawingBackend>(
     );
     let mut x_ticks: Vec<f64> = panel.medians.iter().map(|(x, _)| *x).collect();
     x_ticks.dedup();
-    let y_ticks = ticks_1_2_5(&y_range);
+    let y_ticks = log_ticks(&y_range);
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.caption, (FAMILY, 17))
         .margin(12)
@@ -336,10 +343,18 @@ mod tests {
     }
 
     #[test]
-    fn ticks_are_1_2_5_steps_with_short_labels() {
-        let t = ticks_1_2_5(&(0.03..6.0));
-        let labels: Vec<String> = t.into_iter().map(tick_label).collect();
-        assert_eq!(labels, ["0.05", "0.1", "0.2", "0.5", "1", "2", "5"]);
+    fn ticks_are_1_2_5_steps_with_short_labels_and_finer_on_narrow_ranges() {
+        let labels = |r| {
+            log_ticks(&r)
+                .into_iter()
+                .map(tick_label)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(
+            labels(0.03..6.0),
+            ["0.05", "0.1", "0.2", "0.5", "1", "2", "5"]
+        );
+        assert_eq!(labels(0.0155..0.037), ["0.02", "0.025", "0.03"]);
         assert_eq!(tick_label(200.0), "200");
     }
 

@@ -229,19 +229,26 @@ impl Summary {
                     .map_or("unknown time".to_string(), |t| format!("{t:.2} s"));
                 format!(
                     "smallest particle count whose median error is within {:.0} % of the best \
-                     median: {} particles, median {:.4} m in {time} (best: {:.4} m with {} \
-                     particles)",
+                     median: {}, median {:.4} m in {time} (best: {:.4} m with {})",
                     WITHIN_BEST * 100.0,
-                    r.particles,
+                    particles(r.particles),
                     r.median_error_m,
                     r.best_median_error_m,
-                    r.best_particles
+                    particles(r.best_particles)
                 )
             }
             None => "no error metric (the sweep had no relations or ground truth): \
                      no particle count to recommend"
                 .to_string(),
         }
+    }
+}
+
+fn particles(n: usize) -> String {
+    if n == 1 {
+        "1 particle".to_string()
+    } else {
+        format!("{n} particles")
     }
 }
 
@@ -315,6 +322,15 @@ mod tests {
         }
         let r = Summary::new(fake_info(), &records).recommendation.unwrap();
         assert_eq!(r.particles, 30);
+    }
+
+    #[test]
+    fn one_particle_is_singular_in_the_line() {
+        let mut records = fake_records();
+        records[0].relations_translation_mean_m = Some(0.05);
+        records[1].relations_translation_mean_m = Some(0.05);
+        let line = Summary::new(fake_info(), &records).line();
+        assert!(line.contains(": 1 particle, median 0.0500 m"), "{line}");
     }
 
     #[test]
