@@ -8,8 +8,10 @@
 use super::run::RunRecord;
 use super::summary::{ErrorMetric, Spread, Summary, SweepInfo};
 use super::SweepError;
+use crate::export::write_bytes_atomically;
 use serde::Serialize;
 use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 
 /// Turns a sweep's records and summary into the bytes of one file.
 pub trait Exporter {
@@ -27,6 +29,28 @@ pub fn all_exporters() -> Vec<Box<dyn Exporter>> {
         Box::new(MarkdownExporter),
         Box::new(super::PlotPng::default()),
     ]
+}
+
+/// Writes every export of [`all_exporters`] next to `prefix`: `<prefix>.csv`,
+/// `<prefix>.json`, `<prefix>.md`, `<prefix>.png`, each atomically (a temporary file renamed
+/// into place). All exports are produced before the first file is written, so a failing
+/// exporter leaves no partial set. Returns the paths written.
+pub fn write_exports(
+    prefix: &Path,
+    records: &[RunRecord],
+    summary: &Summary,
+) -> Result<Vec<PathBuf>, SweepError> {
+    let mut files = Vec::new();
+    for e in all_exporters() {
+        let mut name = prefix.as_os_str().to_owned();
+        name.push(".");
+        name.push(e.extension());
+        files.push((PathBuf::from(name), e.export(records, summary)?));
+    }
+    for (path, bytes) in &files {
+        write_bytes_atomically(path, bytes)?;
+    }
+    Ok(files.into_iter().map(|(p, _)| p).collect())
 }
 
 pub(crate) fn sorted(records: &[RunRecord]) -> Vec<&RunRecord> {
@@ -208,11 +232,8 @@ impl Exporter for MarkdownExporter {
         out.push_str(&"---:|".repeat(columns.len()));
         out.push('\n');
         for row in &summary.rows {
-            let _ = write!(
-                out,
-                "| {} | {} | {} |",
-                row.particles, row.runs, row.diverged
-            );
+            let diverged = row.diverged.map_or("n/a".to_string(), |d| d.to_string());
+            let _ = write!(out, "| {} | {} | {diverged} |", row.particles, row.runs);
             for c in &columns {
                 let _ = write!(out, " {} |", cell((c.1)(row), c.2, c.3));
             }
@@ -285,6 +306,25 @@ mod tests {
         for l in lines {
             assert_eq!(l.split(',').count(), columns, "{l}");
         }
+    }
+
+    #[test]
+    fn write_exports_writes_all_four_files_next_to_the_prefix() {
+        let dir = tempfile::tempdir().unwrap();
+        let records = fake_records();
+        let summary = Summary::new(fake_info(), &records);
+        let paths = write_exports(&dir.path().join("sweep"), &records, &summary).unwrap();
+        let names: Vec<String> = paths
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["sweep.csv", "sweep.json", "sweep.md", "sweep.png"]);
+        let csv = std::fs::read_to_string(dir.path().join("sweep.csv")).unwrap();
+        assert_eq!(csv, export(&CsvExporter));
+        let err = write_exports(&dir.path().join("missing/sweep"), &records, &summary)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("does not exist"), "{err}");
     }
 
     #[test]

@@ -8,7 +8,7 @@
 //! # fn scans() -> Vec<gridslam::log::Scan> { Vec::new() }
 //! use gridslam::filter::MapperConfig;
 //! use gridslam::sweep::{
-//!     all_exporters, run_sweep, Reference, RunRecord, Shard, Summary, SweepInfo, SweepPlan,
+//!     run_sweep, write_exports, Reference, RunRecord, Shard, Summary, SweepInfo, SweepPlan,
 //! };
 //! let scans = scans(); // loaded from the log
 //! let plan = SweepPlan::new(
@@ -25,11 +25,8 @@
 //! };
 //! let records = run_sweep(&scans, &plan, &runs, &mut observer)?;
 //! let summary = Summary::new(SweepInfo::of(&plan, Some(shard)), &records);
-//! for exporter in all_exporters() {
-//!     let bytes = exporter.export(&records, &summary)?;
-//!     // write `bytes` to sweep.<exporter.extension()> (atomically)
-//! #   let _ = bytes;
-//! }
+//! // sweep.csv, sweep.json, sweep.md, sweep.png (or each exporter of all_exporters())
+//! write_exports(std::path::Path::new("sweep"), &records, &summary)?;
 //! println!("{}", summary.line());
 //! # Ok::<(), gridslam::sweep::SweepError>(())
 //! ```
@@ -86,7 +83,7 @@ mod summary;
 mod tests;
 
 pub use export::{
-    all_exporters, CsvExporter, Exporter, JsonExporter, MarkdownExporter, CSV_HEADER,
+    all_exporters, write_exports, CsvExporter, Exporter, JsonExporter, MarkdownExporter, CSV_HEADER,
 };
 pub use merge::{merge_shard_files, merge_shards, read_shard_json, ShardFile};
 pub use plan::{DivergenceThresholds, Reference, RunSpec, Shard, SweepPlan};
@@ -97,6 +94,7 @@ pub use summary::{
 };
 
 use crate::eval::EvalError;
+use crate::export::ExportError;
 use crate::slam::SlamError;
 
 /// Errors of a sweep, its exports and the merging of shards.
@@ -171,6 +169,9 @@ pub enum SweepError {
         /// `(particles, seed)` of the second.
         second: (usize, u64),
     },
+    /// An export file could not be written.
+    #[error(transparent)]
+    Write(#[from] ExportError),
     /// Shard outputs do not fit together.
     #[error("merging sweep shards: {0}")]
     Merge(String),

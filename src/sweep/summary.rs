@@ -132,8 +132,8 @@ pub struct ParticleSummary {
     pub particles: usize,
     /// Runs with this particle count.
     pub runs: usize,
-    /// Runs that diverged.
-    pub diverged: usize,
+    /// Runs that diverged (`None` when no run had a reference to judge by).
+    pub diverged: Option<usize>,
     /// The primary error ([`Summary::metric`]).
     pub error: Option<Spread>,
     /// Relations rotation error, mean per run, degrees.
@@ -198,7 +198,10 @@ impl Summary {
                 ParticleSummary {
                     particles: p,
                     runs: runs.len(),
-                    diverged: runs.iter().filter(|r| r.diverged == Some(true)).count(),
+                    diverged: runs
+                        .iter()
+                        .any(|r| r.diverged.is_some())
+                        .then(|| runs.iter().filter(|r| r.diverged == Some(true)).count()),
                     error: metric.and_then(|m| spread(&|r| m.of(r))),
                     rotation_deg: spread(&|r| r.relations_rotation_mean_deg),
                     map_f1: spread(&|r| r.map_f1),
@@ -311,7 +314,8 @@ mod tests {
             "smallest particle count whose median error is within 10 % of the best median: \
              5 particles, median 0.0525 m in 11.50 s (best: 0.0490 m with 30 particles)"
         );
-        assert_eq!(summary.rows.iter().map(|r| r.diverged).sum::<usize>(), 1);
+        let diverged: Vec<Option<usize>> = summary.rows.iter().map(|r| r.diverged).collect();
+        assert_eq!(diverged, [Some(1), Some(0), Some(0)]);
     }
 
     #[test]
@@ -339,8 +343,12 @@ mod tests {
         for r in &mut records {
             r.relations_translation_mean_m = None;
         }
+        for r in &mut records {
+            r.diverged = None;
+        }
         let s = Summary::new(fake_info(), &records);
         assert!(s.recommendation.is_none());
+        assert!(s.rows.iter().all(|r| r.diverged.is_none()));
         assert!(s.line().contains("no error metric"), "{}", s.line());
     }
 
