@@ -15,5 +15,6 @@ pub mod output;
 pub mod render;
 pub mod sim;
 pub mod slam;
+pub mod sweep;
 
 pub use geometry::{wrap_angle, Point2, Pose2};
