@@ -45,6 +45,18 @@ pub struct SlamOutput {
     pub timings: Timings,
 }
 
+impl SlamOutput {
+    /// The largest memory all particles' maps held at once (from the steps where it was
+    /// measured), bytes.
+    pub fn peak_map_bytes(&self) -> u64 {
+        self.stats
+            .iter()
+            .filter_map(|s| s.map_bytes)
+            .max()
+            .unwrap_or(0)
+    }
+}
+
 /// Wall time of the phases of a run, seconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct Timings {

@@ -203,7 +203,7 @@ fn run_one_observed(
         cpu_s,
         scans_per_s: finite(scans.len() as f64 / wall_s),
         process_peak_bytes,
-        map_peak_bytes: out.stats.iter().map(|s| s.map_bytes).max().unwrap_or(0),
+        map_peak_bytes: out.peak_map_bytes(),
         trajectory_bytes,
         relations_used: None,
         relations_translation_mean_m: None,
