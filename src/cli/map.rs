@@ -155,12 +155,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
         write_s,
         total_s: t_start.elapsed().as_secs_f64(),
         peak_rss_bytes: resident_bytes().map(|(_, peak)| peak),
-        peak_map_bytes: output
-            .stats
-            .iter()
-            .filter_map(|s| s.map_bytes)
-            .max()
-            .unwrap_or(0),
+        peak_map_bytes: output.peak_map_bytes(),
         memory_samples: samples,
         log_stats: &log.stats,
         steps: &output.stats,
