@@ -348,3 +348,57 @@ fn a_full_disk_is_a_clear_error_and_leaves_no_partial_file() {
         "partial files left: {left:?}"
     );
 }
+
+#[test]
+fn sweep_shards_merge_into_the_whole_sweep() {
+    let tmp = tempfile::tempdir().unwrap();
+    let log = short_office_log(tmp.path(), 800);
+    let office = maps("office");
+    for k in ["1/2", "2/2"] {
+        gridslam()
+            .arg("sweep")
+            .arg(&log)
+            .args([
+                "-q",
+                "--particles",
+                "1,3",
+                "--seeds",
+                "2",
+                "--shard",
+                k,
+                "--ground-truth",
+            ])
+            .arg(office.join("truth.tum"))
+            .arg("--true-map")
+            .arg(office.join("world.yaml"))
+            .arg("-o")
+            .arg(tmp.path().join(k.replace('/', "of")))
+            .assert()
+            .success();
+    }
+    let merged = tmp.path().join("merged");
+    gridslam()
+        .args(["sweep", "merge"])
+        .arg(tmp.path().join("1of2/sweep.json"))
+        .arg(tmp.path().join("2of2/sweep.json"))
+        .arg("-o")
+        .arg(&merged)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("smallest particle count"));
+    let csv = std::fs::read_to_string(merged.join("sweep.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 4, "header and four runs:\n{csv}");
+    let md = std::fs::read_to_string(merged.join("sweep.md")).unwrap();
+    assert!(md.contains("| 1 | 2 |") && md.contains("| 3 | 2 |"), "{md}");
+    let png = image::open(merged.join("sweep.png")).unwrap();
+    assert!(png.width() > 500);
+    // A shard alone is an incomplete sweep: merge says which shard is missing.
+    gridslam()
+        .args(["sweep", "merge"])
+        .arg(tmp.path().join("1of2/sweep.json"))
+        .arg("-o")
+        .arg(tmp.path().join("m2"))
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("shard 2/2"));
+}

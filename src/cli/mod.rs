@@ -9,6 +9,7 @@ pub mod memory;
 pub mod progress;
 pub mod render;
 pub mod simulate;
+pub mod sweep;
 
 use clap::{Parser, Subcommand};
 
@@ -28,6 +29,8 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Simulate a log with ground truth from a world and a route.
     Simulate(simulate::SimulateArgs),
+    /// Benchmark particle count against map quality and time (and merge shards).
+    Sweep(Box<sweep::SweepCommand>),
     /// Evaluate trajectories and maps.
     #[command(subcommand)]
     Eval(eval::EvalCommand),
@@ -49,6 +52,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Render(args) => render::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Eval(cmd) => eval::run(&cmd),
+        Command::Sweep(cmd) => sweep::run(&cmd),
         Command::Info { log, input } => {
             let loaded = input.load(&log)?;
             println!("{}", loaded.stats);
