@@ -124,7 +124,7 @@ fn every_particles_map_is_exactly_what_its_own_trajectory_implies() {
     let b = bundled("office");
     let cfg = MapperConfig {
         particles: 8,
-        resample_threshold: 0.9, // resample often
+        resample_threshold: 1.0, // resample whenever the weights are not all equal
         ..Default::default()
     };
     let mut mapper = Mapper::new(cfg.clone()).unwrap();

@@ -63,7 +63,7 @@ pub struct FilterFlags {
     /// Use every (N+1)-th beam for matching [GMapping: lskip] (default 0).
     #[arg(long, value_name = "N")]
     pub beam_skip: Option<usize>,
-    /// Sigma of the likelihood field, metres [GMapping: sigma] (default 0.05).
+    /// Sigma of the likelihood field, metres [GMapping: sigma] (default 0.1).
     #[arg(long, value_name = "M")]
     pub field_sigma: Option<f64>,
     /// Do not refine every scan's pose against the final map (GMapping's behaviour).

@@ -26,8 +26,11 @@ pub struct FieldConfig {
 
 impl Default for FieldConfig {
     fn default() -> Self {
+        // Twice GMapping's 0.05 m: a wider basin keeps the particles' matches from
+        // locking onto the wrong wall on long, sparse beams (ACES), at no cost in accuracy
+        // on Intel (measured; see the README).
         FieldConfig {
-            sigma_m: 0.05,
+            sigma_m: 0.1,
             cutoff_sigmas: 3.0,
         }
     }
@@ -363,9 +366,15 @@ mod tests {
     fn field_peaks_on_occupied_cells_and_vanishes_past_the_cutoff() {
         let mut g = grid();
         g.update_cell(CellIndex::new(0, 0), true).unwrap();
-        let f = LikelihoodField::from_grid(&g, &FieldConfig::default());
+        // sigma one cell, cut off at 3 sigma: exp(-1/2) one cell away, nothing at 4 cells.
+        let cfg = FieldConfig {
+            sigma_m: 0.05,
+            cutoff_sigmas: 3.0,
+        };
+        let f = LikelihoodField::from_grid(&g, &cfg);
         assert_eq!(f.value(CellIndex::new(0, 0)), 1.0);
-        assert!(f.value(CellIndex::new(1, 0)) < 1.0 && f.value(CellIndex::new(1, 0)) > 0.5);
+        assert!((f.value(CellIndex::new(1, 0)) - (-0.5f32).exp()).abs() < 1e-4);
+        assert!(f.value(CellIndex::new(3, 0)) > 0.0);
         assert_eq!(f.value(CellIndex::new(4, 0)), 0.0);
         // Bilinear: at a cell centre the sample is the cell's value; between two cells it is
         // their mean.
