@@ -72,6 +72,13 @@ fn fast_floor(x: f32) -> f32 {
 /// (1.5·10⁻⁵) is far below the beam noise.
 const FIELD_SCALE: f32 = 65535.0;
 
+/// Reused buffers of [`LikelihoodField::update`].
+#[derive(Default)]
+struct RecomputeScratch {
+    candidates: Vec<CellIndex>,
+    occupied: Vec<CellIndex>,
+}
+
 /// One tile of field values in [0, 1] (fixed point, see `FIELD_SCALE`).
 #[derive(Clone)]
 pub struct FieldTile([u16; TILE_CELLS]);
@@ -207,42 +214,81 @@ impl LikelihoodField {
         });
     }
 
-    /// Recomputes every value within the radius of `c` from the grid.
-    fn recompute_around(&mut self, grid: &TiledGrid, c: CellIndex, occ: &mut Vec<CellIndex>) {
+    /// Recomputes the values around `c`, a cell that stopped being occupied. Only cells
+    /// whose value `c` could have given (value ≤ kernel(q − c)) can change; the others
+    /// owe their value to another, nearer occupied cell and are left alone.
+    fn recompute_around(&mut self, grid: &TiledGrid, c: CellIndex, scratch: &mut RecomputeScratch) {
         let r = self.radius;
-        // The occupied cells that can reach the window.
-        occ.clear();
-        for y in c.y - 2 * r..=c.y + 2 * r {
-            for x in c.x - 2 * r..=c.x + 2 * r {
-                let q = CellIndex::new(x, y);
-                if grid.is_occupied(q) {
-                    occ.push(q);
+        let side = 2 * r + 1;
+        scratch.candidates.clear();
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let k = self.kernel[((dy + r) * side + dx + r) as usize];
+                let q = CellIndex::new(c.x + dx, c.y + dy);
+                let v = self
+                    .tiles
+                    .get(q.tile())
+                    .map_or(0, |t| t.0[q.offset_in_tile()]);
+                if k > 0 && v <= k {
+                    scratch.candidates.push(q);
                 }
             }
         }
+        if scratch.candidates.is_empty() {
+            return;
+        }
+        // The occupied cells that can reach a candidate.
+        scratch.occupied.clear();
         let (lo, hi) = (
-            CellIndex::new(c.x - r, c.y - r),
-            CellIndex::new(c.x + r, c.y + r),
+            CellIndex::new(c.x - 2 * r, c.y - 2 * r),
+            CellIndex::new(c.x + 2 * r, c.y + 2 * r),
         );
-        self.cover(lo, hi);
-        let kernel = Arc::clone(&self.kernel);
-        let side = 2 * r + 1;
-        self.for_each_in_box(lo, hi, |t, x, y, o| {
-            let mut best = 0u16;
-            for q in occ.iter() {
-                let (dx, dy) = (x - q.x, y - q.y);
-                if dx.abs() <= r && dy.abs() <= r {
-                    best = best.max(kernel[((dy + r) * side + dx + r) as usize]);
+        let (tlo, thi) = (lo.tile(), hi.tile());
+        for ty in tlo.y..=thi.y {
+            for tx in tlo.x..=thi.x {
+                let ti = TileIndex { x: tx, y: ty };
+                let Some(tile) = grid.tile(ti).filter(|t| t.occupied_count() > 0) else {
+                    continue;
+                };
+                let base = ti.cell(0, 0);
+                let (x0, x1) = (lo.x.max(base.x), hi.x.min(base.x + TILE_SIZE as i32 - 1));
+                let (y0, y1) = (lo.y.max(base.y), hi.y.min(base.y + TILE_SIZE as i32 - 1));
+                for y in y0..=y1 {
+                    let row = ((y - base.y) as usize) * TILE_SIZE;
+                    for x in x0..=x1 {
+                        if crate::grid::is_occupied(tile.log_odds(row + (x - base.x) as usize)) {
+                            scratch.occupied.push(CellIndex::new(x, y));
+                        }
+                    }
                 }
             }
-            t.0[o] = best;
-        });
+        }
+        for i in 0..scratch.candidates.len() {
+            let q = scratch.candidates[i];
+            let mut best = 0u16;
+            for o in &scratch.occupied {
+                let (dx, dy) = (q.x - o.x, q.y - o.y);
+                if dx.abs() <= r && dy.abs() <= r {
+                    best = best.max(self.kernel[((dy + r) * side + dx + r) as usize]);
+                }
+            }
+            let current = self
+                .tiles
+                .get(q.tile())
+                .map_or(0, |t| t.0[q.offset_in_tile()]);
+            if current != best {
+                self.cover(q, q);
+                if let Some(t) = self.tiles.get_mut(q.tile()) {
+                    t.0[q.offset_in_tile()] = best;
+                }
+            }
+        }
     }
 
     /// Brings the field up to date after the cells `flipped` changed their occupied state
     /// in `grid` (as reported by [`TiledGrid::insert_scan`]).
     pub fn update(&mut self, grid: &TiledGrid, flipped: &[CellIndex]) {
-        let mut occ = Vec::new();
+        let mut occ = RecomputeScratch::default();
         for &c in flipped {
             if grid.is_occupied(c) {
                 self.stamp(c);
