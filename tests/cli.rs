@@ -402,3 +402,30 @@ fn sweep_shards_merge_into_the_whole_sweep() {
         .failure()
         .stderr(predicate::str::contains("shard 2/2"));
 }
+
+#[test]
+fn skip_bad_lines_maps_around_a_malformed_line_and_counts_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let log = short_office_log(tmp.path(), 400);
+    let mut text = std::fs::read_to_string(&log).unwrap();
+    text.push_str("FLASER 180 1.0 2.0 oops\n");
+    let bad = tmp.path().join("bad.clf");
+    std::fs::write(&bad, &text).unwrap();
+    gridslam()
+        .args(["map", "-q", "--particles", "2", "-o"])
+        .arg(tmp.path().join("strict"))
+        .arg(&bad)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("bad.clf").and(predicate::str::contains("line")));
+    let out = tmp.path().join("lenient");
+    gridslam()
+        .args(["map", "-q", "--particles", "2", "--skip-bad-lines", "-o"])
+        .arg(&out)
+        .arg(&bad)
+        .assert()
+        .success();
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
+    assert_eq!(stats["log_stats"]["bad_lines"], 1, "{}", stats["log_stats"]);
+}
