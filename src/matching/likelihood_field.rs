@@ -60,11 +60,9 @@ impl FieldConfig {
 #[inline(always)]
 fn fast_floor(x: f32) -> f32 {
     let t = x as i32 as f32;
-    if t > x {
-        t - 1.0
-    } else {
-        t
-    }
+    // Branch-free: beams end left and right of the origin in equal numbers, so a branch
+    // here would be mispredicted half the time.
+    t - ((t > x) as u8 as f32)
 }
 
 /// Field values are stored as `u16` fixed point: `value = stored / FIELD_SCALE`. Half the
