@@ -1,14 +1,20 @@
 //! A small netpbm reader (PGM P2/P5, PPM P3/P6; 8- and 16-bit) and the PGM P5 writer.
 //!
-//! The reader streams the raster and classifies each pixel as it goes, so memory is one row
-//! plus the result; the header is checked against [`MAX_MAP_CELLS`] before anything the size
-//! of the image is allocated.
+//! The reader streams the raster in bounded chunks and classifies each pixel as it goes; the
+//! result grows as pixels arrive, so memory follows the pixel data the file really holds, not
+//! the size its header claims (a 20-byte file saying 1×100 000 000 pixels allocates nothing
+//! large). The header is also checked against [`MAX_MAP_CELLS`].
 
 use super::{MAX_MAP_CELLS, PGM_FREE, PGM_OCCUPIED, PGM_UNKNOWN};
 use crate::export::error::ExportError;
 use crate::export::{CellState, OccupancyImage};
 use std::io::{self, BufRead, Write};
 use std::path::Path;
+
+/// Binary raster is read in chunks of at most this many bytes.
+const CHUNK_BYTES: usize = 1 << 16;
+/// The result vector starts with room for this many cells and grows as pixels arrive.
+const INITIAL_CELLS: usize = 1 << 16;
 
 /// The netpbm variants the reader understands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -70,9 +76,9 @@ pub(super) fn read_pnm<R: BufRead>(
     }
     let (w, h) = (width as usize, height as usize);
     let scale = 255.0 / f64::from(maxval);
-    let mut out = vec![CellState::Unknown; cells];
-    // File rows are top first; our row 0 is the bottom.
-    let mut rows = out.chunks_exact_mut(w).rev();
+    // The result grows as pixels arrive (file order, top row first), so a short file with a
+    // huge header costs memory for the pixels it has, not for the ones it claims.
+    let mut out = Vec::with_capacity(cells.min(INITIAL_CELLS));
     let mut sample = [0u32; 3];
     let check = |v: u32, col: usize, row: usize| -> Result<u32, ExportError> {
         if v > maxval {
@@ -87,21 +93,23 @@ pub(super) fn read_pnm<R: BufRead>(
     match kind {
         Kind::Binary => {
             let bytes_per_sample = if maxval > 255 { 2 } else { 1 };
-            let row_len = w * channels * bytes_per_sample; // <= 6 * MAX_MAP_CELLS
-            let mut buf = vec![0u8; row_len];
-            for j in 0..h {
-                let got = src.fill(&mut buf)?;
-                if got < row_len {
-                    let total = (row_len as u64) * (h as u64);
-                    let have = (row_len as u64) * (j as u64) + got as u64;
+            let pixel_len = channels * bytes_per_sample;
+            let chunk_pixels = (CHUNK_BYTES / pixel_len).min(cells);
+            let mut buf = vec![0u8; chunk_pixels * pixel_len];
+            while out.len() < cells {
+                let want = (cells - out.len()).min(chunk_pixels) * pixel_len;
+                let chunk = buf.get_mut(..want).unwrap_or_default();
+                let got = src.fill(chunk)?;
+                if got < want {
+                    let total = cells as u64 * pixel_len as u64;
+                    let have = out.len() as u64 * pixel_len as u64 + got as u64;
                     return Err(bad(format!(
                         "truncated: the header says {w}×{h} pixels ({total} bytes of pixel \
                          data) but the file has only {have}"
                     )));
                 }
-                let Some(row) = rows.next() else { break };
-                let pixel_len = channels * bytes_per_sample;
-                for (i, (cell, px)) in row.iter_mut().zip(buf.chunks_exact(pixel_len)).enumerate() {
+                for px in chunk.chunks_exact(pixel_len) {
+                    let (i, j) = (out.len() % w, out.len() / w);
                     for (c, s) in px.chunks_exact(bytes_per_sample).enumerate().take(3) {
                         let v = match s {
                             [b] => u32::from(*b),
@@ -110,32 +118,43 @@ pub(super) fn read_pnm<R: BufRead>(
                         };
                         sample[c] = check(v, i, j)?;
                     }
-                    *cell = classify(grey(&sample[..channels], scale));
+                    out.push(classify(grey(&sample[..channels], scale)));
                 }
             }
         }
         Kind::Ascii => {
             let total = cells as u64 * channels as u64;
             let mut read = 0u64;
-            for j in 0..h {
-                let Some(row) = rows.next() else { break };
-                for (i, cell) in row.iter_mut().enumerate() {
-                    for s in sample.iter_mut().take(channels) {
-                        let v = src.number()?.ok_or_else(|| {
-                            bad(format!(
-                                "truncated: the header says {w}×{h} pixels ({total} samples) \
-                                 but the file has only {read}"
-                            ))
-                        })?;
-                        *s = check(v, i, j)?;
-                        read += 1;
-                    }
-                    *cell = classify(grey(&sample[..channels], scale));
+            while out.len() < cells {
+                let (i, j) = (out.len() % w, out.len() / w);
+                for s in sample.iter_mut().take(channels) {
+                    let v = src.number()?.ok_or_else(|| {
+                        bad(format!(
+                            "truncated: the header says {w}×{h} pixels ({total} samples) \
+                             but the file has only {read}"
+                        ))
+                    })?;
+                    *s = check(v, i, j)?;
+                    read += 1;
                 }
+                out.push(classify(grey(&sample[..channels], scale)));
             }
         }
     }
+    // File rows are top first; our row 0 is the bottom.
+    flip_rows(&mut out, w);
     Ok((w, h, out))
+}
+
+/// Reverses the order of the rows of `w` cells in `cells`, in place.
+fn flip_rows(cells: &mut [CellState], w: usize) {
+    let h = cells.len().checked_div(w).unwrap_or(0);
+    for j in 0..h / 2 {
+        let (top, bottom) = cells.split_at_mut((h - 1 - j) * w);
+        if let (Some(a), Some(b)) = (top.get_mut(j * w..(j + 1) * w), bottom.get_mut(..w)) {
+            a.swap_with_slice(b);
+        }
+    }
 }
 
 /// Mean of the samples, scaled to 0..=255.
@@ -367,6 +386,56 @@ mod tests {
         let mut f = b"P5 1 1 100\n".to_vec();
         f.push(200);
         assert!(read(&f).unwrap_err().to_string().contains("above maxval"));
+    }
+
+    #[test]
+    fn raster_larger_than_one_chunk_keeps_every_pixel_in_place() {
+        // 16-bit P6 rows of 300 pixels, 75 rows (odd): 135 000 bytes, three read chunks.
+        let (w, h) = (300usize, 75usize);
+        let mut f = format!("P6 {w} {h} 65535\n").into_bytes();
+        let grey_of = |col: usize, row: usize| -> u8 {
+            match (col * 7 + row * 13) % 3 {
+                0 => 0,
+                1 => 255,
+                _ => 180,
+            }
+        };
+        for row in 0..h {
+            for col in 0..w {
+                let g = grey_of(col, row);
+                f.extend([g, g, g, g, g, g]);
+            }
+        }
+        let (rw, rh, cells) = read(&f).unwrap();
+        assert_eq!((rw, rh), (w, h));
+        for row in 0..h {
+            for col in 0..w {
+                let want = match grey_of(col, row) {
+                    0 => b'#',
+                    255 => b'.',
+                    _ => b'?',
+                };
+                // Result row 0 is the file's last row.
+                assert_eq!(cells[(h - 1 - row) * w + col], want, "({col}, {row})");
+            }
+        }
+    }
+
+    #[test]
+    fn short_file_with_huge_header_is_reported_truncated() {
+        // Regression: these headers made the reader allocate the claimed size (95 MiB for the
+        // result, 600 MB for the P6 row buffer) before finding the data missing.
+        let msg = read(b"P5 1 100000000 65535\n\x01\x02\x03")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("truncated") && msg.contains("only 3"), "{msg}");
+        let msg = read(b"P6 100000000 1 65535\n").unwrap_err().to_string();
+        assert!(
+            msg.contains("truncated") && msg.contains("600000000 bytes"),
+            "{msg}"
+        );
+        let msg = read(b"P3 10000 10000 255\n1 2").unwrap_err().to_string();
+        assert!(msg.contains("truncated") && msg.contains("only 2"), "{msg}");
     }
 
     #[test]
