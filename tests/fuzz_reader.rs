@@ -1019,3 +1019,55 @@ fn short_pgm_claiming_a_huge_raster_allocates_little() {
         assert!(peak < 1 << 20, "{}: peak heap {peak} bytes", msg);
     }
 }
+
+// Named corrupt-map cases the export module's own tests do not spell out.
+
+fn load_pair(yaml: &str, image: &[u8]) -> Result<gridslam::export::OccupancyImage, String> {
+    let (_dir, path) = write_map_input(&join_map_input(yaml.as_bytes(), image)).unwrap();
+    load_map(&path).map_err(|e| e.to_string())
+}
+
+const ONE_PIXEL: &[u8] = b"P5 1 1 255\n\x00";
+
+#[test]
+fn load_map_rejects_non_finite_resolution_and_origin() {
+    for (from, to, key) in [
+        ("resolution: 0.05", "resolution: nan", "resolution"),
+        ("resolution: 0.05", "resolution: .inf", "resolution"),
+        ("resolution: 0.05", "resolution: 1e400", "resolution"),
+        ("[-1.25, 3.5, 0.0]", "[nan, 3.5, 0.0]", "origin"),
+        ("[-1.25, 3.5, 0.0]", "[-1.25, -inf, 0.0]", "origin"),
+        ("[-1.25, 3.5, 0.0]", "[-1.25, 3.5]", "origin"),
+        ("[-1.25, 3.5, 0.0]", "[-1.25, 3.5, 0.0", "origin"),
+    ] {
+        let msg = load_pair(&MAP_YAML.replace(from, to), ONE_PIXEL).unwrap_err();
+        assert!(msg.contains(key) && msg.contains("map.yaml"), "{to}: {msg}");
+    }
+}
+
+#[test]
+fn load_map_rejects_negative_or_garbage_pgm_dimensions() {
+    for header in [
+        &b"P5 -3 2 255\n\x00"[..],
+        b"P5 3 2.5 255\n\x00",
+        b"P5 3 2 -255\n\x00",
+        b"P5\n",
+    ] {
+        let msg = load_pair(MAP_YAML, header).unwrap_err();
+        assert!(msg.contains("map.pgm"), "{header:?}: {msg}");
+    }
+}
+
+#[test]
+fn load_map_of_an_image_path_that_is_a_directory_names_it() {
+    let msg = load_pair(&MAP_YAML.replace("image: map.pgm", "image: ."), ONE_PIXEL).unwrap_err();
+    assert!(msg.contains("/."), "{msg}");
+}
+
+#[test]
+fn load_map_ignores_bytes_after_the_raster() {
+    let mut pgm = ONE_PIXEL.to_vec();
+    pgm.extend_from_slice(b"trailing garbage");
+    let map = load_pair(MAP_YAML, &pgm).unwrap();
+    assert_eq!((map.width, map.height), (1, 1));
+}
