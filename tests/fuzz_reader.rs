@@ -13,7 +13,8 @@
 //!   the counting global allocator of this test binary), or
 //! - breaks one of the reader's contracts (see [`check_log_input`]).
 //!
-//! The failing input is written to `<target>/tmp/fuzz-failures/` and its path printed.
+//! The failing input is written to `<target>/tmp/fuzz-failures/` and its path printed;
+//! `GRIDSLAM_FUZZ_REPLAY=<that file> cargo test --test fuzz_reader fuzz_` runs it alone.
 //!
 //! Environment: `GRIDSLAM_FUZZ_SECONDS` (default 3) is how long each fuzz loop runs,
 //! `GRIDSLAM_FUZZ_SEED` (default 1) seeds the generator. `GRIDSLAM_FUZZ_SECONDS=600 cargo test
@@ -215,6 +216,9 @@ fn panic_message(payload: &Box<dyn std::any::Any + Send>) -> String {
     }
 }
 
+/// Target name of the driver's own tests.
+const SELF_TEST: &str = "self_test";
+
 /// Writes a failing input under the target directory and returns its path.
 fn save_failure(target: &str, input: &[u8]) -> PathBuf {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("fuzz-failures");
@@ -223,6 +227,9 @@ fn save_failure(target: &str, input: &[u8]) -> PathBuf {
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos());
     let path = dir.join(format!("{target}-{stamp}.bin"));
+    if target == SELF_TEST {
+        return path; // the driver's own tests fail on purpose: keep nothing
+    }
     if let Err(e) = std::fs::write(&path, input) {
         eprintln!(
             "could not save the failing input to {}: {e}",
@@ -244,6 +251,26 @@ fn fuzz_seed() -> u64 {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(1)
+}
+
+/// With `GRIDSLAM_FUZZ_REPLAY=<file>` set, runs that one saved input if its name starts with
+/// `target` and returns true (the fuzz loop is then skipped).
+fn replay(target: &str, worker: &Worker) -> bool {
+    let Some(path) = std::env::var_os("GRIDSLAM_FUZZ_REPLAY").map(PathBuf::from) else {
+        return false;
+    };
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+    if !name.is_some_and(|n| n.starts_with(target)) {
+        return true;
+    }
+    let input = std::fs::read(&path).expect("GRIDSLAM_FUZZ_REPLAY names a readable file");
+    let peak = worker.run(target, &input);
+    println!(
+        "{target}: {} passes (peak heap {} KiB)",
+        path.display(),
+        peak >> 10
+    );
+    true
 }
 
 /// Runs `make_input` / `worker.run` until the time is up; returns (inputs run, largest peak).
@@ -797,6 +824,9 @@ fn fuzz_carmen_reader_finds_no_panic_hang_or_runaway_allocation() {
     let seeds = corpus();
     let texts: Vec<Vec<u8>> = seeds.iter().map(|(_, b)| decompress(b)).collect();
     let worker = Worker::new(check_log_input);
+    if replay("carmen_reader", &worker) {
+        return;
+    }
     // The seeds themselves first.
     for (_, bytes) in &seeds {
         worker.run("carmen_reader", bytes);
@@ -815,7 +845,7 @@ fn the_allocation_bound_catches_a_large_allocation() {
         Ok(())
     }
     let worker = Worker::new(allocate);
-    let result = catch_unwind(AssertUnwindSafe(|| worker.run("self_test", b"x")));
+    let result = catch_unwind(AssertUnwindSafe(|| worker.run(SELF_TEST, b"x")));
     let msg = panic_message(&result.unwrap_err());
     assert!(msg.contains("MiB of live heap"), "{msg}");
 }
@@ -827,8 +857,8 @@ fn the_driver_reports_a_panicking_input() {
         Ok(())
     }
     let worker = Worker::new(boom);
-    worker.run("self_test", b"");
-    let result = catch_unwind(AssertUnwindSafe(|| worker.run("self_test", b"x")));
+    worker.run(SELF_TEST, b"");
+    let result = catch_unwind(AssertUnwindSafe(|| worker.run(SELF_TEST, b"x")));
     let msg = panic_message(&result.unwrap_err());
     assert!(
         msg.contains("panicked: boom") && msg.contains("saved to"),
@@ -997,6 +1027,9 @@ fn every_map_seed_loads() {
 fn fuzz_map_server_loader_finds_no_panic_hang_or_runaway_allocation() {
     let seeds = map_seeds();
     let worker = Worker::new(check_map_input);
+    if replay("load_map", &worker) {
+        return;
+    }
     let (count, _) = fuzz_loop("load_map", fuzz_seconds(), &worker, |rng| {
         map_input(rng, &seeds)
     });
