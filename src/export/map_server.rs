@@ -311,12 +311,20 @@ fn read_png(path: &Path, yaml: &MapYaml) -> Result<(usize, usize, Vec<CellState>
                 format!("{w}×{h} pixels: outside 1..={MAX_MAP_CELLS} cells"),
             )
         })?;
-    let img = image::ImageReader::open(path)
+    // Deflate expands at most 1032:1, so a real PNG cannot decode to more than about
+    // 1100 times its size: a tiny file whose header claims a huge raster is refused before
+    // the decoder allocates it.
+    let file_len = std::fs::metadata(path)
+        .map_err(|e| ExportError::io(path, "read", e))?
+        .len();
+    let mut limits = image::Limits::default();
+    limits.max_alloc = Some(file_len.saturating_mul(1100).max(1 << 20));
+    let mut reader = image::ImageReader::open(path)
         .map_err(|e| ExportError::io(path, "open", e))?
         .with_guessed_format()
-        .map_err(|e| ExportError::io(path, "read", e))?
-        .decode()
-        .map_err(bad)?;
+        .map_err(|e| ExportError::io(path, "read", e))?;
+    reader.limits(limits);
+    let img = reader.decode().map_err(bad)?;
     let colour = img.color();
     let channels = usize::from(colour.channel_count());
     let colour_channels = if colour.has_alpha() {

@@ -292,3 +292,23 @@ fn truncated_png_is_a_clear_error() {
     let msg = load_map(&yaml).unwrap_err().to_string();
     assert!(msg.contains("map.png"), "{msg}");
 }
+
+#[test]
+fn tiny_png_claiming_a_huge_raster_is_refused_before_decoding() {
+    // A valid 8×8 PNG whose header is patched to claim 7000×7000 16-bit RGBA (392 MB).
+    let dir = tempfile::tempdir().unwrap();
+    let yaml = dir.path().join("map.yaml");
+    fs::write(&yaml, YAML.replace("map.pgm", "map.png")).unwrap();
+    let png = dir.path().join("map.png");
+    save_png(&png, image::DynamicImage::new_rgba16(8, 8));
+    let mut bytes = fs::read(&png).unwrap();
+    assert_eq!(&bytes[12..16], b"IHDR");
+    bytes[16..20].copy_from_slice(&7000u32.to_be_bytes());
+    bytes[20..24].copy_from_slice(&7000u32.to_be_bytes());
+    let mut crc = flate2::Crc::new();
+    crc.update(&bytes[12..29]);
+    bytes[29..33].copy_from_slice(&crc.sum().to_be_bytes());
+    fs::write(&png, &bytes).unwrap();
+    let msg = load_map(&yaml).unwrap_err().to_string();
+    assert!(msg.contains("map.png") && msg.to_lowercase().contains("limit"), "{msg}");
+}
