@@ -310,5 +310,8 @@ fn tiny_png_claiming_a_huge_raster_is_refused_before_decoding() {
     bytes[29..33].copy_from_slice(&crc.sum().to_be_bytes());
     fs::write(&png, &bytes).unwrap();
     let msg = load_map(&yaml).unwrap_err().to_string();
-    assert!(msg.contains("map.png") && msg.to_lowercase().contains("limit"), "{msg}");
+    assert!(
+        msg.contains("map.png") && msg.to_lowercase().contains("limit"),
+        "{msg}"
+    );
 }
