@@ -12,12 +12,6 @@ pub struct FilterFlags {
     /// TOML file with any subset of the configuration (see the config.toml a run writes).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Number of particles [GMapping: particles] (default 30).
-    #[arg(long, short = 'p')]
-    pub particles: Option<usize>,
-    /// Seed of all randomness (default 0); same seed, same output for any thread count.
-    #[arg(long)]
-    pub seed: Option<u64>,
     /// Cell size of the particles' maps in metres [GMapping: delta] (default 0.05).
     #[arg(long, value_name = "M")]
     pub resolution: Option<f64>,
@@ -77,6 +71,17 @@ pub struct FilterFlags {
     pub max_map_memory: Option<f64>,
 }
 
+/// Particle count and seed of one run (a sweep sets them per run instead).
+#[derive(Debug, Args, Default)]
+pub struct RunFlags {
+    /// Number of particles [GMapping: particles] (default 30).
+    #[arg(long, short = 'p')]
+    pub particles: Option<usize>,
+    /// Seed of all randomness (default 0); same seed, same output for any thread count.
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
 /// Config key -> flag, for error messages.
 const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("particles", "--particles"),
@@ -101,8 +106,8 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
 ];
 
 impl FilterFlags {
-    /// Defaults, then the config file, then the flags; validated.
-    pub fn build(&self) -> Result<MapperConfig> {
+    /// Defaults, then the config file, then the flags (and `run`'s, if given); validated.
+    pub fn build(&self, run: Option<&RunFlags>) -> Result<MapperConfig> {
         let mut cfg = match &self.config {
             None => MapperConfig::default(),
             Some(path) => {
@@ -123,8 +128,10 @@ impl FilterFlags {
                 }
             };
         }
-        set!(self.particles, cfg.particles);
-        set!(self.seed, cfg.seed);
+        if let Some(run) = run {
+            set!(run.particles, cfg.particles);
+            set!(run.seed, cfg.seed);
+        }
         set!(self.resolution, cfg.resolution_m);
         set!(self.linear_update, cfg.linear_update_m);
         set!(self.angular_update, cfg.angular_update_rad);

@@ -1,6 +1,6 @@
 //! `gridslam map`: the particle filter on a log, with all outputs.
 
-use super::config::FilterFlags;
+use super::config::{FilterFlags, RunFlags};
 use super::input::InputFlags;
 use super::memory::resident_bytes;
 use super::progress::progress_bar;
@@ -37,6 +37,8 @@ pub struct MapArgs {
     pub quiet: bool,
     #[command(flatten)]
     pub input: InputFlags,
+    #[command(flatten)]
+    pub run: RunFlags,
     #[command(flatten)]
     pub filter: FilterFlags,
 }
@@ -75,7 +77,7 @@ struct RunStats<'a> {
 
 pub fn run(args: &MapArgs) -> Result<()> {
     let t_start = Instant::now();
-    let cfg: MapperConfig = args.filter.build()?;
+    let cfg: MapperConfig = args.filter.build(Some(&args.run))?;
     let map_resolution = args.map_resolution.unwrap_or(cfg.resolution_m);
     anyhow::ensure!(
         map_resolution.is_finite() && map_resolution > 0.0 && map_resolution <= 10.0,

@@ -169,7 +169,7 @@ pub fn run(cmd: &SweepCommand) -> Result<()> {
         .output
         .as_ref()
         .context("give an output directory with -o DIR")?;
-    let base = args.filter.build()?;
+    let base = args.filter.build(None)?;
     let reference = if let Some(rel) = &args.relations {
         let f = std::fs::File::open(rel)
             .with_context(|| format!("opening relations '{}'", rel.display()))?;
