@@ -370,18 +370,7 @@ fn check_image(image: &OccupancyImage, path: &Path) -> Result<(), ExportError> {
             ),
         ));
     }
-    if image.width.checked_mul(image.height) != Some(image.cells.len()) {
-        return Err(ExportError::invalid(
-            path,
-            "map",
-            format!(
-                "is {}×{} but holds {} cells",
-                image.width,
-                image.height,
-                image.cells.len()
-            ),
-        ));
-    }
+    check_cell_count(image, path)?;
     if !(image.origin_x_m.is_finite()
         && image.origin_y_m.is_finite()
         && image.origin_yaw_rad.is_finite())
@@ -421,6 +410,23 @@ fn image_field(pgm_path: &Path, yaml_path: &Path) -> Result<String, ExportError>
             "is not valid UTF-8, which YAML cannot hold",
         )
     })
+}
+
+/// The error for a map whose `cells` do not number `width × height`.
+pub(crate) fn check_cell_count(image: &OccupancyImage, path: &Path) -> Result<(), ExportError> {
+    if image.width.checked_mul(image.height) == Some(image.cells.len()) {
+        return Ok(());
+    }
+    Err(ExportError::invalid(
+        path,
+        "map",
+        format!(
+            "is {}×{} but holds {} cells",
+            image.width,
+            image.height,
+            image.cells.len()
+        ),
+    ))
 }
 
 #[cfg(test)]

@@ -113,16 +113,12 @@ fn render(
             "must be at least 1 pixel per cell",
         ));
     }
-    if image.width.checked_mul(image.height) != Some(image.cells.len()) || image.cells.is_empty() {
+    super::map_server::check_cell_count(image, path)?;
+    if image.cells.is_empty() {
         return Err(ExportError::invalid(
             path,
             "map",
-            format!(
-                "is {}×{} but holds {} cells",
-                image.width,
-                image.height,
-                image.cells.len()
-            ),
+            "has no cells".to_string(),
         ));
     }
     if !(image.resolution_m.is_finite() && image.resolution_m > 0.0) {
