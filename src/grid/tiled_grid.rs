@@ -373,18 +373,6 @@ impl TiledGrid {
         self.tiles.present().count()
     }
 
-    /// Bytes this grid holds on its own: the table plus the tiles no other grid shares
-    /// (a shared tile counts `1 / strong_count`).
-    pub fn owned_bytes(&self) -> f64 {
-        let table = (self.tiles.slot_count() * std::mem::size_of::<Option<Arc<Tile>>>()) as f64;
-        table
-            + self
-                .tiles
-                .present()
-                .map(|t| Tile::BYTES as f64 / Arc::strong_count(t) as f64)
-                .sum::<f64>()
-    }
-
     /// True when both grids hold the very same allocation for tile `t` (copy-on-write check).
     pub fn shares_tile_with(&self, other: &TiledGrid, t: TileIndex) -> bool {
         match (self.tile(t), other.tile(t)) {

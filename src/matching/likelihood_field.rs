@@ -354,16 +354,6 @@ impl LikelihoodField {
         self.tiles.present().count()
     }
 
-    /// Bytes this field holds on its own (shared tiles count `1 / strong_count`).
-    pub fn owned_bytes(&self) -> f64 {
-        (self.tiles.slot_count() * 8) as f64
-            + self
-                .tiles
-                .present()
-                .map(|t| std::mem::size_of::<FieldTile>() as f64 / Arc::strong_count(t) as f64)
-                .sum::<f64>()
-    }
-
     /// Bytes of the field tiles not yet in `seen` (which collects tile addresses), so that
     /// a set of fields can be measured with each shared tile counted once.
     pub fn unique_bytes(&self, seen: &mut std::collections::HashSet<usize>) -> u64 {
@@ -374,11 +364,6 @@ impl LikelihoodField {
             }
         }
         b
-    }
-
-    /// Whether a field tile exists at `t`.
-    pub fn has_tile(&self, t: TileIndex) -> bool {
-        self.tiles.get(t).is_some()
     }
 }
 
