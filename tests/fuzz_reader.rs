@@ -555,7 +555,7 @@ fn mutate_once(rng: &mut Pcg64Mcg, data: &mut Vec<u8>, others: &[Vec<u8>]) {
             let at = rng.gen_range(0..=len);
             let n = rng.gen_range(100..4000);
             let byte = *pick(rng, b"9 .1\t");
-            data.splice(at..at, std::iter::repeat(byte).take(n));
+            data.splice(at..at, std::iter::repeat_n(byte, n));
         }
         // Change line endings.
         _ => {
@@ -696,7 +696,7 @@ fn read_to_end(bytes: &[u8], opts: &ReaderOptions) -> Result<Reading, String> {
 /// - every eighth plain input reads the same when gzip-compressed.
 fn check_log_input(bytes: &[u8]) -> Result<(), String> {
     let plain = !bytes.starts_with(&[0x1f, 0x8b]) && !bytes.starts_with(b"BZh");
-    let tight = bytes.len() % 4 == 0;
+    let tight = bytes.len().is_multiple_of(4);
     let base = if tight {
         ReaderOptions {
             max_line_bytes: 300,

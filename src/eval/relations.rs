@@ -297,7 +297,7 @@ impl TimeIndex {
         for k in candidates.into_iter().flatten() {
             let (t, i) = s[k];
             let diff = (t - t_s).abs();
-            if diff <= tolerance_s && best.map_or(true, |(d, _)| diff < d) {
+            if diff <= tolerance_s && best.is_none_or(|(d, _)| diff < d) {
                 best = Some((diff, i));
             }
         }

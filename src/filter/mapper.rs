@@ -333,7 +333,11 @@ impl Mapper {
             }
             self.particles = next;
         }
-        let map_bytes = (self.stats.len() % MAP_BYTES_EVERY == 0).then(|| self.map_bytes());
+        let map_bytes = self
+            .stats
+            .len()
+            .is_multiple_of(MAP_BYTES_EVERY)
+            .then(|| self.map_bytes());
         if let Some(b) = map_bytes {
             let used_mib = b as f64 / (1024.0 * 1024.0);
             if used_mib > self.cfg.limits.max_map_memory_mib {

@@ -35,7 +35,7 @@ impl PreparedScan {
             let p = scan.endpoint_robot_frame(i, range);
             beams.push((p, hit));
             if hit {
-                if hit_count % (match_beam_skip + 1) == 0 {
+                if hit_count.is_multiple_of(match_beam_skip + 1) {
                     hits.push([p.x as f32, p.y as f32]);
                 }
                 hit_count += 1;
