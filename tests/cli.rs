@@ -429,3 +429,21 @@ fn skip_bad_lines_maps_around_a_malformed_line_and_counts_it() {
         serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
     assert_eq!(stats["log_stats"]["bad_lines"], 1, "{}", stats["log_stats"]);
 }
+
+#[test]
+fn a_closed_stdout_pipe_ends_quietly_instead_of_panicking() {
+    // As in `gridslam info LOG | head -0`: the reader is gone before gridslam writes.
+    let bin = assert_cmd::cargo::cargo_bin("gridslam");
+    let mut child = std::process::Command::new(bin)
+        .arg("info")
+        .arg(maps("office").join("log.clf.gz"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(out.status.success(), "{stderr}");
+}

@@ -67,9 +67,9 @@ fn load_trajectory(path: &Path) -> Result<Vec<(f64, Pose2)>> {
 
 fn print<T: serde::Serialize + std::fmt::Display>(report: &T, json: bool) -> Result<()> {
     if json {
-        println!("{}", serde_json::to_string_pretty(report)?);
+        super::say(serde_json::to_string_pretty(report)?)?;
     } else {
-        println!("{report}");
+        super::say(report)?;
     }
     Ok(())
 }
@@ -99,12 +99,11 @@ pub fn run(cmd: &EvalCommand) -> Result<()> {
             let a = ate(&est, &gt, DEFAULT_TIME_TOLERANCE_S)?;
             let r = rpe(&est, &gt, *delta, DEFAULT_TIME_TOLERANCE_S)?;
             if common.json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&serde_json::json!({ "ate": a, "rpe": r }))?
-                );
+                super::say(serde_json::to_string_pretty(
+                    &serde_json::json!({ "ate": a, "rpe": r }),
+                )?)?;
             } else {
-                println!("{a}\n{r}");
+                super::say(format!("{a}\n{r}"))?;
             }
             Ok(())
         }

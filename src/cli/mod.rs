@@ -43,6 +43,22 @@ pub enum Command {
     },
 }
 
+/// Writes one line to stdout. A closed pipe (`gridslam eval ... | head -1`) is not an error
+/// worth a panic: it ends the output quietly (see `main`).
+pub fn say(text: impl std::fmt::Display) -> anyhow::Result<()> {
+    use std::io::Write;
+    writeln!(std::io::stdout().lock(), "{text}")?;
+    Ok(())
+}
+
+/// True when `e` is a write to a closed pipe.
+pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Map(args) => {
@@ -55,14 +71,14 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Sweep(cmd) => sweep::run(&cmd),
         Command::Info { log, input } => {
             let loaded = input.load(&log)?;
-            println!("{}", loaded.stats);
+            say(&loaded.stats)?;
             if let Some(m) = loaded.marker {
-                println!(
+                say(format!(
                     "no-return marker: {} m ({} readings, {:.2} %)",
                     m.range_m,
                     m.readings,
                     100.0 * m.share
-                );
+                ))?;
             }
             Ok(())
         }

@@ -136,7 +136,7 @@ fn write(output: &Path, force: bool, records: &[RunRecord], summary: &Summary) -
     for p in written {
         eprintln!("wrote {}", p.display());
     }
-    println!("{}", summary.line());
+    super::say(summary.line())?;
     Ok(())
 }
 
