@@ -182,23 +182,19 @@ mod tests {
     fn a_memory_limit_too_small_for_the_maps_stops_the_run_with_a_clear_error() {
         use crate::filter::{Mapper, MapperError};
         use crate::geometry::Pose2;
-        use crate::log::{LaserGeometry, Scan, ScanSource};
+        use crate::log::Scan;
         let mut cfg = MapperConfig {
             particles: 4,
             ..Default::default()
         };
         cfg.limits.max_map_memory_mib = 0.01;
         let mut mapper = Mapper::new(cfg).unwrap();
-        let scan = |i: usize| Scan {
-            ranges: vec![3.0; 180],
-            geometry: LaserGeometry::for_old_format(180, 81.83),
-            laser_offset: Pose2::IDENTITY,
-            odometry: Pose2::new(i as f64 * 2.0, 0.0, 0.0),
-            timestamp_s: i as f64,
-            logger_timestamp_s: i as f64,
-            host: String::new(),
-            source: ScanSource::Flaser,
-            line: i as u64 + 1,
+        let scan = |i: usize| {
+            Scan::test_flaser(
+                vec![3.0; 180],
+                Pose2::new(i as f64 * 2.0, 0.0, 0.0),
+                i as f64,
+            )
         };
         let mut result = Ok(None);
         for i in 0..30 {

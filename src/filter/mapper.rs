@@ -385,7 +385,7 @@ impl Mapper {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::log::{LaserGeometry, ScanSource};
+    use crate::log::LaserGeometry;
 
     fn corridor_scan(i: usize, odometry: Pose2) -> Scan {
         // A robot in a 4 m wide corridor along x: walls at y = ±2.
@@ -400,17 +400,7 @@ mod tests {
                 }
             })
             .collect();
-        Scan {
-            ranges,
-            geometry,
-            laser_offset: Pose2::IDENTITY,
-            odometry,
-            timestamp_s: i as f64,
-            logger_timestamp_s: i as f64,
-            host: String::new(),
-            source: ScanSource::Flaser,
-            line: i as u64 + 1,
-        }
+        Scan::test_flaser(ranges, odometry, i as f64)
     }
 
     #[test]

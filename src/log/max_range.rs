@@ -59,20 +59,9 @@ pub fn set_max_range(scans: &mut [Scan], range_m: f64) {
 mod tests {
     use super::*;
     use crate::geometry::Pose2;
-    use crate::log::{LaserGeometry, ScanSource};
 
     fn scan(ranges: Vec<f64>) -> Scan {
-        Scan {
-            ranges,
-            geometry: LaserGeometry::for_old_format(180, 81.83),
-            laser_offset: Pose2::IDENTITY,
-            odometry: Pose2::IDENTITY,
-            timestamp_s: 0.0,
-            logger_timestamp_s: 0.0,
-            host: String::new(),
-            source: ScanSource::Flaser,
-            line: 0,
-        }
+        Scan::test_flaser(ranges, Pose2::IDENTITY, 0.0)
     }
 
     #[test]

@@ -97,6 +97,24 @@ impl Scan {
     }
 }
 
+#[cfg(test)]
+impl Scan {
+    /// A 180-beam FLASER scan (1° steps from -90°, 81.83 m for no return) for tests.
+    pub(crate) fn test_flaser(ranges: Vec<f64>, odometry: Pose2, timestamp_s: f64) -> Scan {
+        Scan {
+            geometry: LaserGeometry::for_old_format(ranges.len(), 81.83),
+            ranges,
+            laser_offset: Pose2::IDENTITY,
+            odometry,
+            timestamp_s,
+            logger_timestamp_s: timestamp_s,
+            host: String::new(),
+            source: ScanSource::Flaser,
+            line: 0,
+        }
+    }
+}
+
 /// A `PARAM name value` line.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Param {
