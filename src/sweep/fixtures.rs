@@ -65,3 +65,25 @@ pub(crate) fn fake_records() -> Vec<RunRecord> {
         )
         .collect()
 }
+
+/// Asserts that the CSV, JSON and Markdown exports of two record sets are the same bytes.
+pub(crate) fn assert_same_exports(
+    a: &[super::RunRecord],
+    a_summary: &super::Summary,
+    b: &[super::RunRecord],
+    b_summary: &super::Summary,
+) {
+    use super::{CsvExporter, Exporter, JsonExporter, MarkdownExporter};
+    for e in [
+        &CsvExporter as &dyn Exporter,
+        &JsonExporter,
+        &MarkdownExporter,
+    ] {
+        assert_eq!(
+            e.export(a, a_summary).unwrap(),
+            e.export(b, b_summary).unwrap(),
+            "{}",
+            e.extension()
+        );
+    }
+}

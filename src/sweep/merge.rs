@@ -139,7 +139,7 @@ fn shard_name(info: &SweepInfo) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sweep::export::{CsvExporter, Exporter, JsonExporter, MarkdownExporter};
+    use crate::sweep::export::{Exporter, JsonExporter};
     use crate::sweep::fixtures::{fake_info, fake_records};
     use crate::sweep::{Shard, Summary};
 
@@ -167,18 +167,7 @@ mod tests {
         assert_eq!(merged, whole);
         let s_merged = Summary::new(info, &merged);
         let s_whole = Summary::new(fake_info(), &whole);
-        for e in [
-            &CsvExporter as &dyn Exporter,
-            &JsonExporter,
-            &MarkdownExporter,
-        ] {
-            assert_eq!(
-                e.export(&merged, &s_merged).unwrap(),
-                e.export(&whole, &s_whole).unwrap(),
-                "{}",
-                e.extension()
-            );
-        }
+        crate::sweep::fixtures::assert_same_exports(&merged, &s_merged, &whole, &s_whole);
     }
 
     #[test]

@@ -68,18 +68,7 @@ fn sharded_simulated_sweep_merges_to_the_unsharded_results() {
     assert_eq!(merged, whole);
     let s_whole = Summary::new(SweepInfo::of(&plan, None), &whole);
     let s_merged = Summary::new(info, &merged);
-    for e in [
-        &CsvExporter as &dyn Exporter,
-        &JsonExporter,
-        &MarkdownExporter,
-    ] {
-        assert_eq!(
-            e.export(&merged, &s_merged).unwrap(),
-            e.export(&whole, &s_whole).unwrap(),
-            "{}",
-            e.extension()
-        );
-    }
+    super::fixtures::assert_same_exports(&merged, &s_merged, &whole, &s_whole);
 
     // The runs were really measured and scored.
     for r in &whole {
