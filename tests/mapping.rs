@@ -6,7 +6,7 @@ use gridslam::eval::{
     ate, evaluate_map, MapQualityOptions, MapQualityReport, DEFAULT_TIME_TOLERANCE_S,
 };
 use gridslam::export::{load_map, read_tum, OccupancyImage};
-use gridslam::filter::{Mapper, MapperConfig};
+use gridslam::filter::{Mapper, MapperConfig, RefineConfig};
 use gridslam::log::{read_all, ReaderOptions, Scan};
 use gridslam::render::{render_map, RenderConfig};
 use gridslam::slam::map_scans;
@@ -114,7 +114,52 @@ fn mapper_beats_odometry_tenfold_and_matches_the_world_on_both_bundled_logs() {
             q.precision >= 0.9 && q.recall >= 0.9,
             "{name}: map vs world {q}"
         );
+        if name == "loop" {
+            // Closing the loop brings the error to centimetres (measured 0.052 m); see
+            // the next test for what scan matching alone makes of the same log.
+            assert!(mapper_ate < 0.1, "loop: ATE {mapper_ate}");
+        }
     }
+}
+
+/// The ATE (m) and map quality of `cfg` on a bundled log.
+fn map_and_measure(b: &Bundled, cfg: &MapperConfig) -> (f64, MapQualityReport) {
+    let out = map_scans(&b.scans, cfg, 0.05, &mut |_| {}).unwrap();
+    let est: Vec<(f64, Pose2)> = b
+        .scans
+        .iter()
+        .zip(&out.poses)
+        .map(|(s, &p)| (s.timestamp_s, p))
+        .collect();
+    let e = ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
+        .unwrap()
+        .rmse_m;
+    (e, quality(&out.map.to_image(5), &b.world))
+}
+
+#[test]
+fn the_loop_log_needs_the_loop_closure() {
+    // One particle without refinement is scan matching alone, with nothing to close the
+    // loop: on the loop log it drifts by decimetres and leaves a map that fails the bar the
+    // particle filter passes above (measured: ATE 0.29 m, precision 0.53; with 30
+    // particles 0.052 m and 0.95). If the log ever became easy enough for scan matching
+    // alone, it would stop testing the loop closure, and this test says so.
+    let b = bundled("loop");
+    let cfg = MapperConfig {
+        particles: 1,
+        refine: RefineConfig {
+            enabled: false,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let (e, q) = map_and_measure(&b, &cfg);
+    eprintln!("loop, 1 particle, no refinement: ATE {e:.4} m; {q}");
+    assert!(e > 0.15, "scan matching alone got the loop within {e} m");
+    assert!(
+        q.precision < 0.8,
+        "scan matching alone mapped the loop: {q}"
+    );
 }
 
 #[test]

@@ -435,7 +435,9 @@ fn row(from: Point2, to: Point2, normal: Point2, depth_m: f64) -> Row {
 /// A long building, 71 m × 36 m: a 2 m corridor ring whose centre line is a 60 m × 25 m
 /// rectangle (170 m around), rooms of random widths on both sides, niches in the inner
 /// corridor walls, and a closed courtyard (`Unknown`) in the middle. Odometry drifts by
-/// metres over one lap; only closing the loop gets the map right. The building spans
+/// metres over one lap, and with the bundled log's laser (22 m reach, 2 cm noise, see
+/// `maps/loop/sim.toml`) scan matching alone drifts by decimetres: only closing the loop
+/// gets the map right. The building spans
 /// `[0, 71] × [0, 36]` m; the image adds 1 m of `Unknown` margin.
 pub fn loop_world() -> OccupancyImage {
     let mut img = blank_world(71.0, 36.0, 1.0);
@@ -517,16 +519,20 @@ pub fn loop_world() -> OccupancyImage {
     img
 }
 
-/// The default loop route: one lap of the corridor ring's centre line (170 m), starting and
-/// ending in the south corridor.
+/// The default loop route (190 m): from the west corridor south and east along the south
+/// corridor, once round the ring anticlockwise, and back down the west corridor past the
+/// start to the south-west corner. The lap is closed where it began, in the west corridor,
+/// heading the same way; by then the odometry (and a scan matcher that only looks at the
+/// last metres) has drifted, and the map first seen there is what shows it.
 pub fn loop_route() -> Vec<Point2> {
     vec![
-        p(20.0, 5.5),
+        p(5.5, 16.0),
+        p(5.5, 5.5),
         p(65.5, 5.5),
         p(65.5, 30.5),
         p(5.5, 30.5),
         p(5.5, 5.5),
-        p(20.0, 5.5),
+        p(15.0, 5.5),
     ]
 }
 
@@ -672,7 +678,18 @@ mod tests {
         assert!((x1 - x0 - 71.05).abs() < 1e-9 && (y1 - y0 - 36.05).abs() < 1e-9);
         let route = Route::new(loop_route()).unwrap();
         assert!(route.length_m() >= 150.0, "{}", route.length_m());
-        assert_eq!(loop_route().first(), loop_route().last());
+        // The lap closes: a later leg passes through the start again, in the start's
+        // direction of travel.
+        let w = loop_route();
+        let (s0, s1) = (w[0], w[1]);
+        let closes = w[2..].windows(2).any(|l| {
+            let (a, b) = (l[0], l[1]);
+            let on_leg = (a.x == s0.x && b.x == s0.x && a.y.max(b.y) > s0.y && a.y.min(b.y) < s0.y)
+                || (a.y == s0.y && b.y == s0.y && a.x.max(b.x) > s0.x && a.x.min(b.x) < s0.x);
+            let same_way = (b.x - a.x) * (s1.x - s0.x) + (b.y - a.y) * (s1.y - s0.y) > 0.0;
+            on_leg && same_way
+        });
+        assert!(closes, "the route must pass its start again");
         assert_eq!(img.state_at(35.0, 18.0), CellState::Unknown, "courtyard");
     }
 
