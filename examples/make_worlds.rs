@@ -1,6 +1,6 @@
 //! Writes the simulator's built-in worlds and routes into `maps/` (map_server YAML + PGM
 //! and a waypoints file). The bundled logs are then made with `gridslam simulate`; see
-//! `maps/README.md`.
+//! "The bundled worlds and logs" in the README.
 //!
 //! Run: `cargo run --release --example make_worlds`
 
