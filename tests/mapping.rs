@@ -88,19 +88,8 @@ fn rendering_with_true_poses_reproduces_the_world() {
 fn mapper_beats_odometry_tenfold_and_matches_the_world_on_both_bundled_logs() {
     for name in ["office", "loop"] {
         let b = bundled(name);
-        let cfg = MapperConfig::default();
-        let out = map_scans(&b.scans, &cfg, 0.05, &mut |_| {}).unwrap();
-        let est: Vec<(f64, Pose2)> = b
-            .scans
-            .iter()
-            .zip(&out.poses)
-            .map(|(s, &p)| (s.timestamp_s, p))
-            .collect();
-        let mapper_ate = ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
-            .unwrap()
-            .rmse_m;
+        let (mapper_ate, q) = map_and_measure(&b, &MapperConfig::default());
         let odo_ate = odometry_ate(&b);
-        let q = quality(&out.map.to_image(5), &b.world);
         eprintln!("{name}: ATE {mapper_ate:.4} m vs odometry {odo_ate:.3} m; {q}");
         assert!(
             odo_ate > 1.0,
