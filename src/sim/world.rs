@@ -437,8 +437,8 @@ fn row(from: Point2, to: Point2, normal: Point2, depth_m: f64) -> Row {
 /// corridor walls, and a closed courtyard (`Unknown`) in the middle. Odometry drifts by
 /// metres over one lap, and with the bundled log's laser (22 m reach, 2 cm noise, see
 /// `maps/loop/sim.toml`) scan matching alone drifts by decimetres: only closing the loop
-/// gets the map right. The building spans
-/// `[0, 71] × [0, 36]` m; the image adds 1 m of `Unknown` margin.
+/// gets the map right. The building spans `[0, 71] × [0, 36]` m; the image adds 1 m of
+/// `Unknown` margin.
 pub fn loop_world() -> OccupancyImage {
     let mut img = blank_world(71.0, 36.0, 1.0);
     fill_rect(&mut img, p(0.0, 0.0), p(71.0, 36.0), CellState::Free);
