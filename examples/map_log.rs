@@ -9,7 +9,7 @@
 //! is created if needed and receives `map.pgm` + `map.yaml` (ROS map_server, 0.05 m cells)
 //! and `trajectory.tum` (one pose per scan, ipc timestamps, readable by `evo`).
 
-use gridslam::export::{save_map, write_tum, StampedPose};
+use gridslam::export::{save_map, write_tum};
 use gridslam::filter::MapperConfig;
 use gridslam::log::{detect_no_return_range, read_all, set_max_range, ReaderOptions};
 use gridslam::slam::map_scans;
@@ -89,14 +89,7 @@ fn run(log_path: PathBuf, out_dir: PathBuf) -> Result<(), Box<dyn Error>> {
         out_dir.join("trajectory.tum"),
     );
     save_map(&image, &pgm, &yaml)?;
-    let poses: Vec<StampedPose> = scans
-        .iter()
-        .zip(&out.poses)
-        .map(|(s, &pose)| StampedPose {
-            timestamp_s: s.timestamp_s,
-            pose,
-        })
-        .collect();
+    let poses = out.stamped_poses(&scans);
     write_tum(&tum, &poses)?;
     println!(
         "wrote {} ({} × {} cells of {} m), {} and {} ({} poses)",

@@ -1,6 +1,7 @@
 //! The whole mapping job on a sequence of scans: run the particle filter, give every scan
 //! a pose, refine the poses against the final map, and render the final map.
 
+use crate::export::StampedPose;
 use crate::filter::{Mapper, MapperConfig, MapperError, StepStats};
 use crate::geometry::Pose2;
 use crate::grid::TiledGrid;
@@ -46,6 +47,19 @@ pub struct SlamOutput {
 }
 
 impl SlamOutput {
+    /// Every scan's pose stamped with the scan's (ipc) timestamp, in log order: the
+    /// trajectory a TUM file holds. `scans` are the scans that were mapped.
+    pub fn stamped_poses(&self, scans: &[Scan]) -> Vec<StampedPose> {
+        scans
+            .iter()
+            .zip(&self.poses)
+            .map(|(s, &pose)| StampedPose {
+                timestamp_s: s.timestamp_s,
+                pose,
+            })
+            .collect()
+    }
+
     /// The largest memory all particles' maps held at once (from the steps where it was
     /// measured), bytes.
     pub fn peak_map_bytes(&self) -> u64 {

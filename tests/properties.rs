@@ -271,6 +271,36 @@ fn offset(rear: bool) -> impl Strategy<Value = Pose2> {
     ]
 }
 
+/// A scan of `n` beams with `geometry` from `source` (the rear laser's offset if `rear`),
+/// with random ranges, offset, odometry, timestamps and host.
+fn scan_with(
+    n: usize,
+    geometry: LaserGeometry,
+    rear: bool,
+    source: ScanSource,
+) -> impl Strategy<Value = Scan> {
+    (
+        prop::collection::vec(range(geometry.max_range_m), n),
+        offset(rear),
+        pose(),
+        stamps(),
+        host(),
+    )
+        .prop_map(
+            move |(ranges, laser_offset, odometry, (t, lt), host)| Scan {
+                ranges,
+                geometry,
+                laser_offset,
+                odometry,
+                timestamp_s: t,
+                logger_timestamp_s: lt,
+                host,
+                source,
+                line: 0,
+            },
+        )
+}
+
 fn old_format_scan() -> impl Strategy<Value = Scan> {
     (
         prop::sample::select(vec![180usize, 360]),
@@ -278,60 +308,29 @@ fn old_format_scan() -> impl Strategy<Value = Scan> {
         any::<bool>(),
     )
         .prop_flat_map(|(n, max_range_m, rear)| {
-            (
-                prop::collection::vec(range(max_range_m), n),
-                offset(rear),
-                pose(),
-                stamps(),
-                host(),
+            let source = if rear {
+                ScanSource::Rlaser
+            } else {
+                ScanSource::Flaser
+            };
+            scan_with(
+                n,
+                LaserGeometry::for_old_format(n, max_range_m),
+                rear,
+                source,
             )
-                .prop_map(move |(ranges, laser_offset, odometry, (t, lt), host)| {
-                    Scan {
-                        ranges,
-                        geometry: LaserGeometry::for_old_format(n, max_range_m),
-                        laser_offset,
-                        odometry,
-                        timestamp_s: t,
-                        logger_timestamp_s: lt,
-                        host,
-                        source: if rear {
-                            ScanSource::Rlaser
-                        } else {
-                            ScanSource::Flaser
-                        },
-                        line: 0,
-                    }
-                })
         })
 }
 
 fn robotlaser_scan() -> impl Strategy<Value = Scan> {
     (1usize..400, -PI..0.0f64, 0.0005..0.02f64, 1.0..100.0f64).prop_flat_map(
         |(n, start, inc, max_range_m)| {
-            (
-                prop::collection::vec(range(max_range_m), n),
-                offset(false),
-                pose(),
-                stamps(),
-                host(),
-            )
-                .prop_map(move |(ranges, laser_offset, odometry, (t, lt), host)| {
-                    Scan {
-                        ranges,
-                        geometry: LaserGeometry {
-                            start_angle_rad: start,
-                            angle_increment_rad: inc,
-                            max_range_m,
-                        },
-                        laser_offset,
-                        odometry,
-                        timestamp_s: t,
-                        logger_timestamp_s: lt,
-                        host,
-                        source: ScanSource::RobotLaser1,
-                        line: 0,
-                    }
-                })
+            let geometry = LaserGeometry {
+                start_angle_rad: start,
+                angle_increment_rad: inc,
+                max_range_m,
+            };
+            scan_with(n, geometry, false, ScanSource::RobotLaser1)
         },
     )
 }

@@ -6,7 +6,6 @@ use super::memory::resident_bytes;
 use super::progress::progress_bar;
 use anyhow::Result;
 use clap::Args;
-use gridslam::export::StampedPose;
 use gridslam::filter::{MapperConfig, StepStats};
 use gridslam::log::{LogStats, NoReturnMarker};
 use gridslam::output::OutputDir;
@@ -126,15 +125,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
     })?;
     bar.finish_and_clear();
     let t_write = Instant::now();
-    let stamped: Vec<StampedPose> = log
-        .scans
-        .iter()
-        .zip(&output.poses)
-        .map(|(s, &pose)| StampedPose {
-            timestamp_s: s.timestamp_s,
-            pose,
-        })
-        .collect();
+    let stamped = output.stamped_poses(&log.scans);
     let image = output.map.to_image(10);
     out.write_trajectory(&stamped)?;
     out.write_map(&image, &output.poses)?;
