@@ -3,7 +3,7 @@
 
 use crate::export::StampedPose;
 use crate::filter::{Mapper, MapperConfig, MapperError, StepStats};
-use crate::geometry::Pose2;
+use crate::geometry::{wrap_angle, Pose2};
 use crate::grid::TiledGrid;
 use crate::log::Scan;
 use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
@@ -82,9 +82,13 @@ pub struct Timings {
     pub render_s: f64,
 }
 
-/// Pose of every scan from the processed poses: a processed scan gets its pose, a skipped
-/// one the last processed pose composed with the odometry since then (GMapping's
-/// behaviour).
+/// Pose of every scan from the processed poses. A processed scan gets its pose. A skipped
+/// scan between processed scans `j` and `n` gets `j`'s pose composed with the odometry
+/// since `j`, plus the share `(k - j) / (n - j)` of the correction the filter applied at
+/// `n` (the difference between `n`'s pose and where the odometry from `j` put it): when
+/// the odometry was wrong, the skipped scans follow their processed neighbours instead of
+/// the wrong odometry. Scans after the last processed one follow the odometry (GMapping's
+/// behaviour for every skipped scan).
 pub fn poses_from_odometry(scans: &[Scan], processed: &[(usize, Pose2)]) -> Vec<Pose2> {
     let mut out = Vec::with_capacity(scans.len());
     let mut next = 0;
@@ -95,7 +99,22 @@ pub fn poses_from_odometry(scans: &[Scan], processed: &[(usize, Pose2)]) -> Vec<
             next += 1;
         }
         let pose = match anchor {
-            Some((j, p)) => p.compose(scans[j].odometry.between(scan.odometry)),
+            Some((j, p)) => {
+                let by_odometry = p.compose(scans[j].odometry.between(scan.odometry));
+                match processed.get(next) {
+                    Some(&(n, pn)) if k > j => {
+                        let predicted = p.compose(scans[j].odometry.between(scans[n].odometry));
+                        let share = (k - j) as f64 / (n - j) as f64;
+                        Pose2::new(
+                            by_odometry.x + share * (pn.x - predicted.x),
+                            by_odometry.y + share * (pn.y - predicted.y),
+                            by_odometry.theta
+                                + share * wrap_angle(pn.theta - predicted.theta),
+                        )
+                    }
+                    _ => by_odometry,
+                }
+            }
             None => scan.odometry,
         };
         out.push(pose);

@@ -277,6 +277,30 @@ impl Mapper {
         let t0 = Instant::now();
         let cfg = &self.cfg;
         let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
+        if std::env::var("PROTO_WIDE").is_ok() {
+            let b = self.best_index();
+            let bp = &self.particles[b];
+            let local = hill_climb(&bp.field, bp.pose, &prepared.hits, &cfg.matcher);
+            let n = prepared.hits.len().max(1) as f64;
+            let (cp, _) = crate::matching::coarse_search(&bp.field, bp.pose, &prepared.hits, std::env::var("PW_LIN").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0), 0.52, 0.1, 0.035);
+            let wide = hill_climb(&bp.field, cp, &prepared.hits, &cfg.matcher);
+            let (kl, fl) = crate::matching::known_score(&bp.field, &bp.grid, local.pose, &prepared.hits);
+            let (kw, fw) = crate::matching::known_score(&bp.field, &bp.grid, wide.pose, &prepared.hits);
+            let c = bp.pose.between(wide.pose);
+            eprintln!("step k={k} t={:.1} local {:.3} wide {:.3} known local {kl:.3} ({fl:.2}) wide {kw:.3} ({fw:.2}) corr ({:.2},{:.2},{:.1})", scan.timestamp_s, local.score / n, wide.score / n, c.x, c.y, c.theta.to_degrees());
+            let margin: f64 = std::env::var("PW_MARGIN").ok().and_then(|v| v.parse().ok()).unwrap_or(0.1);
+            if kw > kl + margin && fw > 0.5 * fl {
+                eprintln!("wide pred {:?} local {:?} wide {:?}", bp.pose, local.pose, wide.pose);
+                let share: f64 = std::env::var("PW_SHARE").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
+                let nn = self.particles.len();
+                for (i, p) in self.particles.iter_mut().enumerate() {
+                    if (i as f64) < share * nn as f64 {
+                        p.pose = p.pose.compose(c);
+                    }
+                }
+            }
+        }
+        let cfg = &self.cfg;
         let results: Vec<Result<(f64, bool, u32), GridError>> = self
             .particles
             .par_iter_mut()

@@ -12,6 +12,7 @@
 //! - [`route`]: waypoints and the path follower that yields true poses at the scan rate.
 //! - [`laser`]: exact cell-by-cell ray casting (Amanatides & Woo 1987).
 //! - [`noise`]: range and odometry noise models.
+//! - [`faults`]: odometry faults (backing up logged as forward, jumps, kicks, slip, stalls).
 //! - [`simulate`](simulate()): everything put together.
 //!
 //! ```
@@ -24,12 +25,14 @@
 //! assert_eq!(out.scans.len(), out.truth.len());
 //! ```
 
+pub mod faults;
 pub mod laser;
 pub mod noise;
 pub mod route;
 pub mod simulate;
 pub mod world;
 
+pub use faults::{FaultEvent, FaultRate, FaultsConfig};
 pub use laser::{cast_ray, cast_scan, LaserConfig};
 pub use noise::{OdometryNoiseConfig, RangeNoiseConfig};
 pub use route::{follow_route, parse_waypoints, MotionConfig, Route};

@@ -7,6 +7,7 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
 
+use super::faults::{FaultEvent, FaultsConfig, OdometryStep};
 use super::laser::{cast_scan, first_cell_where, LaserConfig};
 use super::noise::{OdometryNoiseConfig, RangeNoiseConfig};
 use super::route::{follow_route, MotionConfig, Route};
@@ -28,6 +29,8 @@ pub struct SimConfig {
     pub range_noise: RangeNoiseConfig,
     /// Odometry noise.
     pub odometry_noise: OdometryNoiseConfig,
+    /// Odometry faults (none by default).
+    pub faults: FaultsConfig,
 }
 
 impl Default for SimConfig {
@@ -39,6 +42,7 @@ impl Default for SimConfig {
             laser: LaserConfig::default(),
             range_noise: RangeNoiseConfig::default(),
             odometry_noise: OdometryNoiseConfig::default(),
+            faults: FaultsConfig::default(),
         }
     }
 }
@@ -56,6 +60,7 @@ impl SimConfig {
         self.motion.validate()?;
         self.laser.validate()?;
         self.range_noise.validate()?;
+        self.faults.validate()?;
         self.odometry_noise.validate()
     }
 }
@@ -67,6 +72,8 @@ pub struct SimOutput {
     pub scans: Vec<Scan>,
     /// `(ipc timestamp in s, true robot pose)` for every scan, same order.
     pub truth: Vec<(f64, Pose2)>,
+    /// The odometry faults injected (see [`FaultsConfig`]).
+    pub faults: Vec<FaultEvent>,
 }
 
 /// How far raw odometry drifts from the truth (both start at the same pose).
@@ -134,6 +141,7 @@ impl SimOutput {
 /// other's draws unchanged.
 const RANGE_STREAM: u64 = 0x7261_6e67_6573_0001;
 const ODOMETRY_STREAM: u64 = 0x6f64_6f6d_6574_0002;
+const FAULT_STREAM: u64 = 0x6661_756c_7473_0003;
 
 /// Checks that every waypoint lies in free space and every leg stays in free space.
 pub(crate) fn check_route(world: &OccupancyImage, route: &Route) -> Result<(), SimError> {
@@ -181,7 +189,13 @@ pub fn simulate(
 ) -> Result<SimOutput, SimError> {
     cfg.validate()?;
     check_route(world, route)?;
-    let truth_poses = follow_route(route, &cfg.motion);
+    let route_poses = follow_route(route, &cfg.motion);
+    let mut fault_rng = Pcg64Mcg::seed_from_u64(cfg.seed ^ FAULT_STREAM);
+    let (truth_poses, odometry_steps, faults) = cfg.faults.inject(
+        &mut fault_rng,
+        &route_poses,
+        cfg.motion.speed_mps / cfg.motion.scan_rate_hz,
+    );
     let geometry = cfg.laser.geometry();
     let mut range_rng = Pcg64Mcg::seed_from_u64(cfg.seed ^ RANGE_STREAM);
     let mut odometry_rng = Pcg64Mcg::seed_from_u64(cfg.seed ^ ODOMETRY_STREAM);
@@ -191,7 +205,17 @@ pub fn simulate(
     for (k, &pose) in truth_poses.iter().enumerate() {
         if k > 0 {
             let d = truth_poses[k - 1].between(pose);
-            odometry = odometry.compose(cfg.odometry_noise.corrupt(&mut odometry_rng, d));
+            let noise = &cfg.odometry_noise;
+            let step = match odometry_steps[k] {
+                OdometryStep::Normal => noise.corrupt(&mut odometry_rng, d),
+                OdometryStep::Reversed => {
+                    noise.corrupt(&mut odometry_rng, Pose2::new(d.x.abs(), d.y, d.theta))
+                }
+                OdometryStep::Frozen => Pose2::IDENTITY,
+                OdometryStep::Slipping(s) => noise.corrupt(&mut odometry_rng, s),
+                OdometryStep::Glitch(g) => noise.corrupt(&mut odometry_rng, d).compose(g),
+            };
+            odometry = odometry.compose(step);
         }
         let mut ranges = cast_scan(
             world,
@@ -222,7 +246,11 @@ pub fn simulate(
         });
         truth.push((timestamp_s, pose));
     }
-    Ok(SimOutput { scans, truth })
+    Ok(SimOutput {
+        scans,
+        truth,
+        faults,
+    })
 }
 
 #[cfg(test)]
