@@ -82,15 +82,22 @@ pub struct Timings {
     pub render_s: f64,
 }
 
-/// Pose of every scan from the processed poses. A processed scan gets its pose. A skipped
-/// scan between processed scans `j` and `n` gets `j`'s pose composed with the odometry
-/// since `j`, plus the share `(k - j) / (n - j)` of the correction the filter applied at
-/// `n` (the difference between `n`'s pose and where the odometry from `j` put it): when
-/// the odometry was wrong, the skipped scans follow their processed neighbours instead of
-/// the wrong odometry. Scans after the last processed one follow the odometry (GMapping's
-/// behaviour for every skipped scan).
-pub fn poses_from_odometry(scans: &[Scan], processed: &[(usize, Pose2)]) -> Vec<Pose2> {
-    let mut out = Vec::with_capacity(scans.len());
+/// Pose of every scan from the processed poses, two ways. A processed scan gets its pose
+/// in both. A skipped scan after processed scan `j` gets
+/// - (first) `j`'s pose composed with the odometry since `j` (GMapping's behaviour), and
+/// - (second) that plus the share `(k - j) / (n - j)` of the correction the filter applied
+///   at the next processed scan `n` (the difference between `n`'s pose and where the
+///   odometry from `j` put it).
+///
+/// When the odometry drifted or reversed between `j` and `n`, the second follows the
+/// scans; when it jumped once, the first is right up to the jump. The refinement tries
+/// both. Scans after the last processed one follow the odometry in both.
+pub fn poses_from_odometry(
+    scans: &[Scan],
+    processed: &[(usize, Pose2)],
+) -> (Vec<Pose2>, Vec<Pose2>) {
+    let mut by_odometry = Vec::with_capacity(scans.len());
+    let mut interpolated = Vec::with_capacity(scans.len());
     let mut next = 0;
     let mut anchor: Option<(usize, Pose2)> = None;
     for (k, scan) in scans.iter().enumerate() {
@@ -98,44 +105,61 @@ pub fn poses_from_odometry(scans: &[Scan], processed: &[(usize, Pose2)]) -> Vec<
             anchor = Some(processed[next]);
             next += 1;
         }
-        let pose = match anchor {
+        let (odo, interp) = match anchor {
             Some((j, p)) => {
-                let by_odometry = p.compose(scans[j].odometry.between(scan.odometry));
-                match processed.get(next) {
+                let odo = p.compose(scans[j].odometry.between(scan.odometry));
+                let interp = match processed.get(next) {
                     Some(&(n, pn)) if k > j => {
                         let predicted = p.compose(scans[j].odometry.between(scans[n].odometry));
                         let share = (k - j) as f64 / (n - j) as f64;
                         Pose2::new(
-                            by_odometry.x + share * (pn.x - predicted.x),
-                            by_odometry.y + share * (pn.y - predicted.y),
-                            by_odometry.theta
-                                + share * wrap_angle(pn.theta - predicted.theta),
+                            odo.x + share * (pn.x - predicted.x),
+                            odo.y + share * (pn.y - predicted.y),
+                            odo.theta + share * wrap_angle(pn.theta - predicted.theta),
                         )
                     }
-                    _ => by_odometry,
-                }
+                    _ => odo,
+                };
+                (odo, interp)
             }
-            None => scan.odometry,
+            None => (scan.odometry, scan.odometry),
         };
-        out.push(pose);
+        by_odometry.push(odo);
+        interpolated.push(interp);
     }
-    out
+    (by_odometry, interpolated)
 }
 
-/// Matches every scan against `grid`'s likelihood field, starting at `poses[i]`.
+/// Starting points closer than this (metres, radians) are climbed from once.
+const SAME_START: (f64, f64) = (0.02, 0.01);
+
+/// Matches every scan against `grid`'s likelihood field, starting at `poses[i]`; where
+/// `alternatives[i]` is a different start (see [`poses_from_odometry`]), from both, keeping
+/// the better match.
 pub fn refine_poses(
     scans: &[Scan],
     poses: &[Pose2],
+    alternatives: &[Pose2],
     grid: &TiledGrid,
     cfg: &MapperConfig,
 ) -> Vec<Pose2> {
     let field = LikelihoodField::from_grid(grid, &cfg.field);
     scans
         .par_iter()
-        .zip(poses.par_iter())
-        .map(|(scan, &start)| {
+        .zip(poses.par_iter().zip(alternatives.par_iter()))
+        .map(|(scan, (&start, &alt))| {
             let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
-            hill_climb(&field, start, &prepared.hits, &cfg.matcher).pose
+            let m = hill_climb(&field, start, &prepared.hits, &cfg.matcher);
+            let d = start.between(alt);
+            if d.translation_norm() < SAME_START.0 && d.theta.abs() < SAME_START.1 {
+                return m.pose;
+            }
+            let a = hill_climb(&field, alt, &prepared.hits, &cfg.matcher);
+            if a.score > m.score {
+                a.pose
+            } else {
+                m.pose
+            }
         })
         .collect()
 }
@@ -182,7 +206,7 @@ pub fn map_scans_cancellable(
     let odometry_glitches = mapper.odometry_glitches();
     let best = mapper.into_best().ok_or(SlamError::NoScans)?;
     let processed = best.trajectory.to_vec();
-    let mut poses = poses_from_odometry(scans, &processed);
+    let (by_odometry, mut poses) = poses_from_odometry(scans, &processed);
     timings.filter_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let render_cfg = |resolution_m| RenderConfig {
@@ -200,7 +224,10 @@ pub fn map_scans_cancellable(
             if pass > 0 {
                 grid = render_map(scans, &poses, &render_cfg(cfg.resolution_m))?;
             }
-            poses = refine_poses(scans, &poses, &grid, cfg);
+            // The first pass also tries the odometry-only starts; later passes start from
+            // the refined poses alone.
+            let alternatives = if pass == 0 { &by_odometry } else { &poses };
+            poses = refine_poses(scans, &poses, alternatives, &grid, cfg);
         }
     }
     timings.refine_s = t1.elapsed().as_secs_f64();

@@ -6,7 +6,7 @@ use gridslam::eval::{
     ate, evaluate_map, MapQualityOptions, MapQualityReport, DEFAULT_TIME_TOLERANCE_S,
 };
 use gridslam::export::{load_map, read_tum, OccupancyImage};
-use gridslam::filter::{Mapper, MapperConfig, RefineConfig};
+use gridslam::filter::{Mapper, MapperConfig, RefineConfig, WideSearchMode};
 use gridslam::log::{read_all, ReaderOptions, Scan};
 use gridslam::render::{render_map, RenderConfig};
 use gridslam::slam::map_scans;
@@ -225,5 +225,29 @@ fn refinement_does_not_make_the_trajectory_worse() {
     assert!(
         with <= without * 1.05,
         "refined {with} vs unrefined {without}"
+    );
+}
+
+/// maps/faults: the office drive with odometry that backs up as forward motion, jumps,
+/// kicks, slips and stalls (maps/faults/faults.json lists the 14 faults). The hill climb
+/// alone cannot recover a prediction a metre off; the wide search can.
+#[test]
+fn the_wide_search_maps_the_fault_log_that_the_hill_climb_alone_cannot() {
+    let b = bundled("faults");
+    let mut cfg = MapperConfig::default();
+    cfg.wide.mode = WideSearchMode::Off;
+    let (off_ate, off_q) = map_and_measure(&b, &cfg);
+    cfg.wide.mode = WideSearchMode::Auto;
+    let (ate, q) = map_and_measure(&b, &cfg);
+    eprintln!("faults: hill climb alone ATE {off_ate:.4} m, {off_q}; with the wide search ATE {ate:.4} m, {q}");
+    // Measured: 0.56 m and precision 0.31 alone; 0.028 m, precision 0.98, recall 0.95.
+    assert!(
+        off_ate > 0.3 && off_q.precision < 0.6,
+        "alone: {off_ate} m, {off_q}"
+    );
+    assert!(ate < 0.06, "with the wide search: ATE {ate} m");
+    assert!(
+        q.precision >= 0.9 && q.recall >= 0.9,
+        "with the wide search: {q}"
     );
 }

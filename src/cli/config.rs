@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use gridslam::filter::MapperConfig;
+use gridslam::filter::{MapperConfig, ProposalKind, WideSearchMode};
 use std::path::PathBuf;
 
 /// The filter's parameters as flags. Each overrides the config file's value.
@@ -60,6 +60,42 @@ pub struct FilterFlags {
     /// Sigma of the likelihood field, metres [GMapping: sigma] (default 0.1).
     #[arg(long, value_name = "M")]
     pub field_sigma: Option<f64>,
+    /// Proposal: `gmapping` (the matcher's mode, GMapping's code) or `gaussian` (the
+    /// paper's Gaussian around it, weighted by eta) (default gmapping).
+    #[arg(long, value_name = "KIND", value_parser = ["gmapping", "gaussian"])]
+    pub proposal: Option<String>,
+    /// Temperature of the Gaussian proposal's likelihood (default 3).
+    #[arg(long, value_name = "T")]
+    pub gaussian_temperature: Option<f64>,
+    /// Wide-window search when the odometry is wrong: `off`, `auto` (when the local match
+    /// is poor against the recent ones) or `always` (default auto).
+    #[arg(long, value_name = "MODE", value_parser = ["off", "auto", "always"])]
+    pub wide_search: Option<String>,
+    /// Wide search: smallest half-width of the window in x and y, metres (default 1.0).
+    #[arg(long, value_name = "M")]
+    pub wide_window: Option<f64>,
+    /// Wide search: the window is at least this times the odometry path since the last
+    /// processed scan (default 2).
+    #[arg(long, value_name = "FACTOR")]
+    pub wide_step_factor: Option<f64>,
+    /// Wide search: half-width of the window in heading, radians (default 0.6).
+    #[arg(long, value_name = "RAD")]
+    pub wide_angle: Option<f64>,
+    /// Wide search: only endpoints this close take part, metres (default 20).
+    #[arg(long, value_name = "M")]
+    pub wide_max_range: Option<f64>,
+    /// Wide search runs when the local agreement < this × the recent median (default 0.7).
+    #[arg(long, value_name = "RATIO")]
+    pub wide_trigger: Option<f64>,
+    /// Wide match taken when its agreement >= this × the recent median (default 0.95) ...
+    #[arg(long, value_name = "RATIO")]
+    pub wide_accept: Option<f64>,
+    /// ... and exceeds the local agreement by this (default 0.2).
+    #[arg(long, value_name = "GAIN")]
+    pub wide_min_gain: Option<f64>,
+    /// Share of the particles that take the wide match (default 0.5).
+    #[arg(long, value_name = "FRACTION")]
+    pub wide_share: Option<f64>,
     /// Do not refine every scan's pose against the final map (GMapping's behaviour).
     #[arg(long)]
     pub no_refine: bool,
@@ -101,6 +137,15 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("matcher.minimum_score", "--minimum-score"),
     ("matcher.beam_skip", "--beam-skip"),
     ("field.sigma_m", "--field-sigma"),
+    ("gaussian.temperature", "--gaussian-temperature"),
+    ("wide.linear_window_m", "--wide-window"),
+    ("wide.step_factor", "--wide-step-factor"),
+    ("wide.angular_window_rad", "--wide-angle"),
+    ("wide.max_range_m", "--wide-max-range"),
+    ("wide.trigger_ratio", "--wide-trigger"),
+    ("wide.accept_ratio", "--wide-accept"),
+    ("wide.min_gain", "--wide-min-gain"),
+    ("wide.mixture_share", "--wide-share"),
     ("limits.max_extent_m", "--max-extent"),
     ("limits.max_map_memory_mib", "--max-map-memory"),
 ];
@@ -150,6 +195,26 @@ impl FilterFlags {
         set!(self.field_sigma, cfg.field.sigma_m);
         set!(self.max_extent, cfg.limits.max_extent_m);
         set!(self.max_map_memory, cfg.limits.max_map_memory_mib);
+        set!(self.gaussian_temperature, cfg.gaussian.temperature);
+        set!(self.wide_window, cfg.wide.linear_window_m);
+        set!(self.wide_step_factor, cfg.wide.step_factor);
+        set!(self.wide_angle, cfg.wide.angular_window_rad);
+        set!(self.wide_max_range, cfg.wide.max_range_m);
+        set!(self.wide_trigger, cfg.wide.trigger_ratio);
+        set!(self.wide_accept, cfg.wide.accept_ratio);
+        set!(self.wide_min_gain, cfg.wide.min_gain);
+        set!(self.wide_share, cfg.wide.mixture_share);
+        match self.proposal.as_deref() {
+            Some("gaussian") => cfg.proposal = ProposalKind::Gaussian,
+            Some(_) => cfg.proposal = ProposalKind::Gmapping,
+            None => {}
+        }
+        match self.wide_search.as_deref() {
+            Some("off") => cfg.wide.mode = WideSearchMode::Off,
+            Some("always") => cfg.wide.mode = WideSearchMode::Always,
+            Some(_) => cfg.wide.mode = WideSearchMode::Auto,
+            None => {}
+        }
         if self.no_refine {
             cfg.refine.enabled = false;
         }

@@ -74,6 +74,31 @@ struct RunStats<'a> {
     steps: &'a [StepStats],
 }
 
+/// The warning when the scans overrode the odometry beyond the motion model's 3 sigma:
+/// how often, and the largest correction.
+fn override_warning(steps: &[StepStats]) -> Option<String> {
+    let overrides: Vec<_> = steps
+        .iter()
+        .filter(|s| s.wide.beyond_motion_3_sigma)
+        .filter_map(|s| s.wide.correction.map(|c| (s, c)))
+        .collect();
+    let (s, c) = overrides.iter().max_by(|a, b| {
+        let size = |c: &gridslam::Pose2| c.translation_norm() + c.theta.abs();
+        size(&a.1).total_cmp(&size(&b.1))
+    })?;
+    Some(format!(
+        "warning: the scans overrode the odometry beyond the motion model's 3 sigma at {} of \
+         {} processed scans; largest correction {:.2} m, {:.1} deg at scan {} (t {:.1} s); \
+         stats.json 'wide' has each",
+        overrides.len(),
+        steps.len(),
+        c.translation_norm(),
+        c.theta.to_degrees(),
+        s.scan_index,
+        s.timestamp_s
+    ))
+}
+
 pub fn run(args: &MapArgs) -> Result<()> {
     let t_start = Instant::now();
     let cfg: MapperConfig = args.filter.build(Some(&args.run))?;
@@ -154,6 +179,9 @@ pub fn run(args: &MapArgs) -> Result<()> {
         steps: &output.stats,
     };
     out.write_json("stats.json", &stats)?;
+    if let Some(w) = override_warning(&output.stats) {
+        eprintln!("{w}");
+    }
     if !args.quiet {
         eprintln!(
             "mapped {} scans ({} processed, {} resampling steps) in {:.2} s -> {}",

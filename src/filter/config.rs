@@ -2,7 +2,9 @@
 //! `Default` gives the documented defaults (GMapping's, as slam_gmapping sets them, where
 //! GMapping has the parameter).
 
+use super::gaussian_proposal::{GaussianConfig, ProposalKind};
 use super::motion_model::MotionModelConfig;
+use super::wide_search::WideSearchConfig;
 use crate::grid::{LogOddsConfig, MapLimits};
 use crate::matching::{FieldConfig, MatcherConfig};
 use serde::{Deserialize, Serialize};
@@ -34,6 +36,9 @@ pub struct MapperConfig {
     /// An odometry step longer than this between two scans is taken as a glitch and
     /// replaced by no motion (counted in the statistics), metres.
     pub max_odometry_step_m: f64,
+    /// The proposal the particles' poses are drawn from: `gmapping` (the matcher's mode)
+    /// or `gaussian` (the paper's Gaussian around it).
+    pub proposal: ProposalKind,
     /// Odometry motion model.
     pub motion: MotionModelConfig,
     /// Scan matcher.
@@ -46,6 +51,10 @@ pub struct MapperConfig {
     pub limits: MapLimits,
     /// Refinement of every scan's pose against the final map.
     pub refine: RefineConfig,
+    /// Wide-window search when the odometry is wrong.
+    pub wide: WideSearchConfig,
+    /// Settings of the Gaussian proposal.
+    pub gaussian: GaussianConfig,
 }
 
 /// Refinement of the final trajectory: every scan (processed or not) is matched against
@@ -87,6 +96,9 @@ impl Default for MapperConfig {
             sensor: LogOddsConfig::default(),
             limits: MapLimits::default(),
             refine: RefineConfig::default(),
+            wide: WideSearchConfig::default(),
+            proposal: ProposalKind::Gmapping,
+            gaussian: GaussianConfig::default(),
         }
     }
 }
@@ -133,6 +145,12 @@ impl MapperConfig {
             ));
         }
         self.motion.validate().map_err(ConfigError)?;
+        self.gaussian
+            .validate()
+            .map_err(|m| ConfigError(format!("gaussian.{m}")))?;
+        self.wide
+            .validate()
+            .map_err(|m| ConfigError(format!("wide.{m}")))?;
         self.matcher
             .validate()
             .map_err(|m| ConfigError(format!("matcher.{m}")))?;

@@ -3,10 +3,12 @@
 //! Filters", IEEE T-RO 23(1), 2007 — cited below as G07).
 
 use super::config::{ConfigError, MapperConfig};
+use super::gaussian_proposal::{self, ProposalKind};
 use super::motion_model::MotionModelConfig;
 use super::particle::Particle;
 use super::resampling::{low_variance_resample, neff, normalized_weights};
 use super::trajectory::Trajectory;
+use super::wide_search::{WideOutcome, WideSearch};
 use crate::geometry::Pose2;
 use crate::grid::{GridError, GridGeometry, InsertScratch, TiledGrid, WorldBeam};
 use crate::log::Scan;
@@ -83,6 +85,28 @@ pub struct StepStats {
     pub map_bytes: Option<u64>,
     /// Wall time of the step, seconds.
     pub time_s: f64,
+    /// What the wide search did.
+    pub wide: WideOutcome,
+    /// Mean over the particles of the Gaussian proposal's standard deviations in x, y (m)
+    /// and θ (rad); `None` with the GMapping proposal.
+    pub proposal_sigmas: Option<[f64; 3]>,
+    /// Spread of the particle cloud: root-mean-square distance of the particles'
+    /// positions from their mean, metres (before resampling).
+    pub spread_m: f64,
+    /// Number of distinct ancestors the particles have `LINEAGE_HORIZON` processed scans
+    /// back: 1 means they all descend from one particle of that time (depletion).
+    pub lineages: usize,
+}
+
+/// How many processed scans back [`StepStats::lineages`] looks.
+pub const LINEAGE_HORIZON: usize = 20;
+
+/// What one particle's step produced.
+struct StepResult {
+    score: f64,
+    accepted: bool,
+    evaluations: u32,
+    sigmas: Option<[f64; 3]>,
 }
 
 /// How often (in processed scans) [`StepStats::map_bytes`] is measured.
@@ -99,9 +123,12 @@ pub struct Mapper {
     last_odometry: Option<Pose2>,
     moved_m: f64,
     turned_rad: f64,
+    /// Odometry step since the last processed scan (robot frame of that scan).
+    step_since: Pose2,
     scans_seen: usize,
     stats: Vec<StepStats>,
     odometry_glitches: usize,
+    wide: WideSearch,
 }
 
 /// The random stream of particle `slot` at scan `step`, derived from the seed alone, so
@@ -129,9 +156,11 @@ impl Mapper {
             last_odometry: None,
             moved_m: 0.0,
             turned_rad: 0.0,
+            step_since: Pose2::IDENTITY,
             scans_seen: 0,
             stats: Vec::new(),
             odometry_glitches: 0,
+            wide: WideSearch::default(),
         })
     }
 
@@ -210,15 +239,18 @@ impl Mapper {
         for (i, p) in self.particles.iter_mut().enumerate() {
             p.pose = motion.sample(p.pose, step, &mut stream(seed, k, i));
         }
+        self.step_since = self.step_since.compose(step);
         self.moved_m += step.translation_norm();
         self.turned_rad += step.theta.abs();
         if self.moved_m < self.cfg.linear_update_m && self.turned_rad < self.cfg.angular_update_rad
         {
             return Ok(None);
         }
+        let (path_m, step_since) = (self.moved_m, self.step_since);
         self.moved_m = 0.0;
         self.turned_rad = 0.0;
-        self.update(k, scan).map(Some)
+        self.step_since = Pose2::IDENTITY;
+        self.update(k, scan, path_m, step_since).map(Some)
     }
 
     /// The first scan: every particle starts at its odometry pose with the scan inserted.
@@ -266,6 +298,10 @@ impl Mapper {
             mean_evaluations: 0.0,
             map_bytes: Some(self.map_bytes()),
             time_s: t0.elapsed().as_secs_f64(),
+            wide: WideOutcome::default(),
+            proposal_sigmas: None,
+            spread_m: 0.0,
+            lineages: 1,
         };
         self.stats.push(s.clone());
         Ok(s)
@@ -273,75 +309,129 @@ impl Mapper {
 
     /// A processed scan: match, weight, insert (in parallel over particles), then resample
     /// if the weights degenerated.
-    fn update(&mut self, k: usize, scan: &Scan) -> Result<StepStats, MapperError> {
+    fn update(
+        &mut self,
+        k: usize,
+        scan: &Scan,
+        path_m: f64,
+        step_since: Pose2,
+    ) -> Result<StepStats, MapperError> {
         let t0 = Instant::now();
         let cfg = &self.cfg;
         let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
-        if std::env::var("PROTO_WIDE").is_ok() {
-            let b = self.best_index();
-            let bp = &self.particles[b];
-            let local = hill_climb(&bp.field, bp.pose, &prepared.hits, &cfg.matcher);
-            let n = prepared.hits.len().max(1) as f64;
-            let (cp, _) = crate::matching::coarse_search(&bp.field, bp.pose, &prepared.hits, std::env::var("PW_LIN").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0), 0.52, 0.1, 0.035);
-            let wide = hill_climb(&bp.field, cp, &prepared.hits, &cfg.matcher);
-            let (kl, fl) = crate::matching::known_score(&bp.field, &bp.grid, local.pose, &prepared.hits);
-            let (kw, fw) = crate::matching::known_score(&bp.field, &bp.grid, wide.pose, &prepared.hits);
-            let c = bp.pose.between(wide.pose);
-            eprintln!("step k={k} t={:.1} local {:.3} wide {:.3} known local {kl:.3} ({fl:.2}) wide {kw:.3} ({fw:.2}) corr ({:.2},{:.2},{:.1})", scan.timestamp_s, local.score / n, wide.score / n, c.x, c.y, c.theta.to_degrees());
-            let margin: f64 = std::env::var("PW_MARGIN").ok().and_then(|v| v.parse().ok()).unwrap_or(0.1);
-            if kw > kl + margin && fw > 0.5 * fl {
-                eprintln!("wide pred {:?} local {:?} wide {:?}", bp.pose, local.pose, wide.pose);
-                let share: f64 = std::env::var("PW_SHARE").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
-                let nn = self.particles.len();
-                for (i, p) in self.particles.iter_mut().enumerate() {
-                    if (i as f64) < share * nn as f64 {
-                        p.pose = p.pose.compose(c);
-                    }
-                }
+        // Wide search: when the odometry put the best particle where its scan fits poorly,
+        // search metres around the prediction and move a share of the particles there.
+        let best = &self.particles[self.best_index()];
+        let mut wide = self.wide.run(
+            &cfg.wide,
+            &cfg.matcher,
+            &best.field,
+            &best.grid,
+            best.pose,
+            &prepared.hits,
+            path_m,
+        );
+        let n = self.particles.len();
+        // The odometry step each particle was moved by: the wide search's correction for
+        // the share that took it.
+        let mut steps = vec![step_since; n];
+        if let (true, Some(c)) = (wide.applied, wide.correction) {
+            let (sx, sy, st) = cfg.motion.sigmas(step_since);
+            wide.beyond_motion_3_sigma =
+                c.x.abs() > 3.0 * sx || c.y.abs() > 3.0 * sy || c.theta.abs() > 3.0 * st;
+            let take = (cfg.wide.mixture_share * n as f64).round() as usize;
+            // Every other particle first, so that both hypotheses keep a spread of
+            // lineages.
+            for i in (0..n).step_by(2).chain((1..n).step_by(2)).take(take) {
+                let p = &mut self.particles[i];
+                p.pose = p.pose.compose(c);
+                steps[i] = step_since.compose(c);
             }
         }
-        let cfg = &self.cfg;
-        let results: Vec<Result<(f64, bool, u32), GridError>> = self
+        let seed = cfg.seed;
+        let results: Vec<Result<StepResult, GridError>> = self
             .particles
             .par_iter_mut()
             .zip(self.scratch.par_iter_mut())
-            .map_init(Vec::<WorldBeam>::new, |beams, (p, scratch)| {
-                // Match: the mode of the observation likelihood near the predicted pose
-                // (G07 sec. IV, the scan-matching step of the improved proposal).
-                let m = hill_climb(&p.field, p.pose, &prepared.hits, &cfg.matcher);
-                p.pose = m.pose;
-                // Weight: w_t = w_{t-1} · p(z_t | m, x_t) (G07 eq. (4), GMapping's form).
-                let l = scan_log_likelihood(
-                    &p.field,
-                    p.pose,
-                    &prepared.hits,
-                    cfg.matcher.unmatched_beam_log_likelihood,
-                );
-                p.log_weight += l;
-                p.accumulated_log_weight += l;
-                // Insert the scan into the particle's own map.
-                let origin = prepared.world_beams(p.pose, beams);
-                p.grid.insert_scan(origin, beams, scratch)?;
-                p.field.update(&p.grid, &scratch.flipped);
-                p.trajectory = p.trajectory.push(k, p.pose);
-                Ok((m.score, m.accepted, m.evaluations))
-            })
+            .zip(steps.par_iter())
+            .enumerate()
+            .map_init(
+                Vec::<WorldBeam>::new,
+                |beams, (i, ((p, scratch), &step))| {
+                    // Match: the mode of the observation likelihood near the predicted pose
+                    // (G07 sec. IV, the scan-matching step of the improved proposal).
+                    let m = hill_climb(&p.field, p.pose, &prepared.hits, &cfg.matcher);
+                    let floor = cfg.matcher.unmatched_beam_log_likelihood;
+                    let (pose, l, sigmas) = match cfg.proposal {
+                        // GMapping: the mode, weighted by the likelihood there:
+                        // w_t = w_{t-1} · p(z_t | m, x_t) (G07 eq. (4), GMapping's form).
+                        ProposalKind::Gmapping => {
+                            let l = scan_log_likelihood(&p.field, m.pose, &prepared.hits, floor);
+                            (m.pose, l, None)
+                        }
+                        // The paper: draw from the Gaussian around the mode, weight by η
+                        // (G07 eqs. (15)-(19)).
+                        ProposalKind::Gaussian => {
+                            let prev = p.trajectory.last().map_or(p.pose, |(_, q)| q);
+                            let g = gaussian_proposal::fit(
+                                &p.field,
+                                &prepared.hits,
+                                floor,
+                                m.pose,
+                                prev,
+                                step,
+                                &cfg.motion,
+                                [
+                                    cfg.matcher.linear_step_m,
+                                    cfg.matcher.linear_step_m,
+                                    cfg.matcher.angular_step_rad,
+                                ],
+                                &cfg.gaussian,
+                            );
+                            let pose = g.draw(&mut stream(seed, k, n + 1 + i));
+                            (pose, g.log_eta, Some(g.sigmas()))
+                        }
+                    };
+                    p.pose = pose;
+                    p.log_weight += l;
+                    p.accumulated_log_weight += l;
+                    // Insert the scan into the particle's own map.
+                    let origin = prepared.world_beams(p.pose, beams);
+                    p.grid.insert_scan(origin, beams, scratch)?;
+                    p.field.update(&p.grid, &scratch.flipped);
+                    p.trajectory = p.trajectory.push(k, p.pose);
+                    Ok(StepResult {
+                        score: m.score,
+                        accepted: m.accepted,
+                        evaluations: m.evaluations,
+                        sigmas,
+                    })
+                },
+            )
             .collect();
         let mut score_sum = 0.0;
         let mut accepted = 0usize;
         let mut evaluations = 0u64;
+        let mut sigma_sum = [0.0f64; 3];
         for r in results {
-            let (s, a, e) = r.map_err(|source| MapperError::Grid {
+            let r = r.map_err(|source| MapperError::Grid {
                 scan_index: k,
                 line: scan.line,
                 source,
             })?;
-            score_sum += s;
-            accepted += a as usize;
-            evaluations += e as u64;
+            score_sum += r.score;
+            accepted += r.accepted as usize;
+            evaluations += r.evaluations as u64;
+            if let Some(s) = r.sigmas {
+                for (a, b) in sigma_sum.iter_mut().zip(s) {
+                    *a += b;
+                }
+            }
         }
+        let proposal_sigmas =
+            (cfg.proposal == ProposalKind::Gaussian).then(|| sigma_sum.map(|v| v / n as f64));
+        let (spread_m, lineages) = self.cloud();
         // Normalise with GMapping's smoothing and decide on resampling (G07 eq. (20)).
-        let n = self.particles.len();
         let logw: Vec<f64> = self.particles.iter().map(|p| p.log_weight).collect();
         let w = normalized_weights(&logw, cfg.ogain);
         let neff_value = neff(&w);
@@ -383,9 +473,36 @@ impl Mapper {
             mean_evaluations: evaluations as f64 / n as f64,
             map_bytes,
             time_s: t0.elapsed().as_secs_f64(),
+            wide,
+            proposal_sigmas,
+            spread_m,
+            lineages,
         };
         self.stats.push(s.clone());
         Ok(s)
+    }
+
+    /// Spread of the particles' positions (RMS distance from their mean, m) and the number
+    /// of distinct lineages `LINEAGE_HORIZON` processed scans back.
+    fn cloud(&self) -> (f64, usize) {
+        let n = self.particles.len().max(1) as f64;
+        let (mx, my) = self
+            .particles
+            .iter()
+            .fold((0.0, 0.0), |(x, y), p| (x + p.pose.x, y + p.pose.y));
+        let (mx, my) = (mx / n, my / n);
+        let ms: f64 = self
+            .particles
+            .iter()
+            .map(|p| (p.pose.x - mx).powi(2) + (p.pose.y - my).powi(2))
+            .sum::<f64>()
+            / n;
+        let ancestors: HashSet<usize> = self
+            .particles
+            .iter()
+            .filter_map(|p| p.trajectory.ancestor_id(LINEAGE_HORIZON))
+            .collect();
+        (ms.sqrt(), ancestors.len())
     }
 
     /// Bytes of all particles' maps and fields, each shared tile counted once.

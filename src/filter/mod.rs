@@ -2,15 +2,19 @@
 //! per-scan step.
 
 mod config;
+mod gaussian_proposal;
 mod mapper;
 mod motion_model;
 mod particle;
 mod resampling;
 mod trajectory;
+mod wide_search;
 
 pub use config::{ConfigError, MapperConfig, RefineConfig};
+pub use gaussian_proposal::{GaussianConfig, GaussianProposal, ProposalKind};
 pub use mapper::{Mapper, MapperError, StepStats};
 pub use motion_model::MotionModelConfig;
 pub use particle::Particle;
 pub use resampling::{low_variance_resample, neff, normalized_weights};
 pub use trajectory::Trajectory;
+pub use wide_search::{agreement, WideOutcome, WideSearch, WideSearchConfig, WideSearchMode};

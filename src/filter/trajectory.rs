@@ -77,6 +77,20 @@ impl Trajectory {
         v
     }
 
+    /// An identity of the node `back` poses before the newest (the oldest if the
+    /// trajectory is shorter): particles with the same ancestor there descend from one
+    /// particle of that time.
+    pub fn ancestor_id(&self, back: usize) -> Option<usize> {
+        let mut n = self.head.as_ref()?;
+        for _ in 0..back {
+            match n.parent.as_ref() {
+                Some(p) => n = p,
+                None => break,
+            }
+        }
+        Some(Arc::as_ptr(n) as usize)
+    }
+
     /// True when both share the same newest node (a resampled copy not yet moved on).
     pub fn shares_head_with(&self, other: &Trajectory) -> bool {
         match (&self.head, &other.head) {
@@ -105,6 +119,9 @@ mod tests {
         assert_eq!(a2.last().unwrap().1.x, 5.0);
         assert_eq!(b2.last().unwrap().1.x, -5.0);
         assert_eq!(a2.len(), 6);
+        assert_ne!(a2.ancestor_id(0), b2.ancestor_id(0));
+        assert_eq!(a2.ancestor_id(1), b2.ancestor_id(1));
+        assert_eq!(a2.ancestor_id(100), b2.ancestor_id(5));
     }
 
     #[test]

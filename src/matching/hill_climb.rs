@@ -226,7 +226,7 @@ pub fn hill_climb(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::super::likelihood_field::FieldConfig;
     use super::*;
     use crate::geometry::Point2;
@@ -234,7 +234,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     /// A room with a few features: walls of a 6 m × 4 m box, a pillar and a niche.
-    fn room() -> (TiledGrid, Vec<[f32; 2]>) {
+    pub(crate) fn room() -> (TiledGrid, Vec<[f32; 2]>) {
         let geo = GridGeometry::new(0.05).unwrap();
         let mut g = TiledGrid::new(geo, &LogOddsConfig::default(), MapLimits::default());
         let mut pts = Vec::new();
@@ -319,34 +319,4 @@ mod tests {
         assert!(!m.accepted);
         assert_eq!(m.pose, start);
     }
-}
-// PROTOTYPE exhaustive coarse search (to be replaced)
-pub fn coarse_search(field: &LikelihoodField, center: Pose2, hits: &[[f32; 2]], lin: f64, ang: f64, lstep: f64, astep: f64) -> (Pose2, f64) {
-    let step = (hits.len() / 90).max(1);
-    let pts: Vec<[f32; 2]> = hits.iter().step_by(step).cloned().collect();
-    let nl = (lin / lstep).round() as i32;
-    let na = (ang / astep).round() as i32;
-    let mut best = (center, f64::MIN);
-    for ia in -na..=na {
-        let th = center.theta + ia as f64 * astep;
-        for ix in -nl..=nl {
-            for iy in -nl..=nl {
-                let p = Pose2::new(center.x + ix as f64 * lstep, center.y + iy as f64 * lstep, th);
-                let s = scan_score(field, p, &pts) / pts.len().max(1) as f64;
-                if s > best.1 { best = (p, s); }
-            }
-        }
-    }
-    best
-}
-/// PROTOTYPE: mean field value over endpoints in observed cells, and the share observed.
-pub fn known_score(field: &LikelihoodField, grid: &crate::grid::TiledGrid, pose: Pose2, hits: &[[f32; 2]]) -> (f64, f64) {
-    let t = CellTransform::new(field, pose);
-    let (mut s, mut n) = (0.0f64, 0usize);
-    for &p in hits {
-        let (x, y) = t.apply(p);
-        let c = crate::grid::CellIndex::new(x.floor() as i32, y.floor() as i32);
-        if grid.is_known(c) { n += 1; s += field.sample(x, y) as f64; }
-    }
-    (if n > 0 { s / n as f64 } else { 0.0 }, n as f64 / hits.len().max(1) as f64)
 }

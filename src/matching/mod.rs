@@ -2,7 +2,7 @@
 //! branch-and-bound matcher for wide search windows.
 
 mod branch_and_bound;
-mod hill_climb;
+pub(crate) mod hill_climb;
 mod likelihood_field;
 mod prepared_scan;
 

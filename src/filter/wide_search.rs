@@ -1,0 +1,421 @@
+//! The wide-window match: when the odometry is wrong by more than the hill climb can
+//! recover (a robot backing up logged as driving forward, a jump, a heading kick), a
+//! branch-and-bound search over a window of metres and tens of degrees around the
+//! prediction finds where the scan fits the map (Olson, "Real-time correlative scan
+//! matching", ICRA 2009; Hess et al., ICRA 2016, sec. V).
+//!
+//! **When it runs** (`mode = "auto"`): the best particle's scan is hill-climbed from its
+//! prediction first; if the match's *agreement* (mean likelihood-field value over the beams
+//! whose endpoints fall in observed cells) is below `trigger_ratio` times the median
+//! agreement of the last `history` processed scans, the local match is poor against what
+//! this log normally achieves, and the wide search runs. `mode = "always"` runs it at every
+//! processed scan, `"off"` never.
+//!
+//! **The window** is `max(linear_window_m, step_factor · s)` in x and y, where `s` is the
+//! odometry's path since the last processed scan (a jump of up to `linear_window_m`;
+//! odometry that has the direction wrong is off by twice the path: `step_factor = 2`), and
+//! `angular_window_rad` in heading.
+//!
+//! **What it changes.** The wide match is refined by the hill climb and taken only if its
+//! agreement beats the local match's by `min_gain`, with at least half of the local match's
+//! overlap with the observed map (so that a scan pushed into unknown space, where nothing
+//! contradicts it, does not win). Agreement counts only observed cells because an endpoint
+//! beyond the map's frontier says nothing either way; counting it as a miss would favour
+//! poses that pull the scan back into the mapped area, as in a corridor. The correction
+//! (prediction⁻¹ ⊕ wide pose, in the robot frame) is then applied to a share
+//! `mixture_share` of the particles, the others keep the odometry's prediction: a mixture
+//! of the motion model and a scan-driven proposal (Thrun, Fox, Burgard, Dellaert, "Robust
+//! Monte Carlo localization for mobile robots", Artificial Intelligence 128, 2001, sec. 3).
+//! Whichever hypothesis explains the following scans keeps its weight; the selective
+//! resampling removes the other. Only the best particle's map is searched (one search per
+//! processed scan, not one per particle): the odometry's error is the same for all
+//! particles, and their local matches absorb their differences.
+
+use crate::geometry::Pose2;
+use crate::grid::TiledGrid;
+use crate::matching::{
+    branch_and_bound, hill_climb, LikelihoodField, MatcherConfig, PrecomputedGrids, ScorePatch,
+    SearchWindow,
+};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// When the wide search runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WideSearchMode {
+    /// Never.
+    Off,
+    /// When the local match's agreement is poor against the recent ones.
+    Auto,
+    /// At every processed scan.
+    Always,
+}
+
+/// Settings of the wide-window search.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WideSearchConfig {
+    /// When it runs.
+    pub mode: WideSearchMode,
+    /// Half-width of the window in x and y at least, metres.
+    pub linear_window_m: f64,
+    /// The window's half-width is at least this times the odometry's path since the last
+    /// processed scan.
+    pub step_factor: f64,
+    /// Half-width of the window in heading, radians.
+    pub angular_window_rad: f64,
+    /// Only endpoints this close to the robot take part in the search, metres (the hill
+    /// climb that follows uses every beam).
+    pub max_range_m: f64,
+    /// `auto` runs the search when the local agreement is below this times the recent
+    /// median.
+    pub trigger_ratio: f64,
+    /// Number of processed scans the recent median is taken over.
+    pub history: usize,
+    /// The wide match is taken when its agreement exceeds the local one's by this ...
+    pub min_gain: f64,
+    /// ... and reaches this times the recent median (it fits as well as this log's scans
+    /// normally do).
+    pub accept_ratio: f64,
+    /// Share of the particles that take the wide match's correction.
+    pub mixture_share: f64,
+}
+
+impl Default for WideSearchConfig {
+    fn default() -> Self {
+        WideSearchConfig {
+            mode: WideSearchMode::Auto,
+            linear_window_m: 1.0,
+            step_factor: 2.0,
+            angular_window_rad: 0.6,
+            max_range_m: 20.0,
+            trigger_ratio: 0.7,
+            history: 20,
+            min_gain: 0.2,
+            accept_ratio: 0.95,
+            mixture_share: 0.5,
+        }
+    }
+}
+
+impl WideSearchConfig {
+    /// Checks the ranges; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let check = |name: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(format!("{name} is {v}, must lie in [{lo}, {hi}]"))
+            }
+        };
+        check("linear_window_m", self.linear_window_m, 0.0, 20.0)?;
+        check("step_factor", self.step_factor, 0.0, 10.0)?;
+        check("angular_window_rad", self.angular_window_rad, 0.0, 3.2)?;
+        check("max_range_m", self.max_range_m, 1.0, 1000.0)?;
+        check("trigger_ratio", self.trigger_ratio, 0.0, 1.0)?;
+        check("min_gain", self.min_gain, 0.0, 1.0)?;
+        check("accept_ratio", self.accept_ratio, 0.0, 1.0)?;
+        check("mixture_share", self.mixture_share, 0.0, 1.0)?;
+        if self.history == 0 || self.history > 10_000 {
+            return Err(format!(
+                "history is {}, must lie in [1, 10000]",
+                self.history
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Agreement of a scan with a map at `pose`: the mean field value over the endpoints that
+/// fall in observed cells, and the share of endpoints that do.
+pub fn agreement(
+    field: &LikelihoodField,
+    grid: &TiledGrid,
+    pose: Pose2,
+    hits: &[[f32; 2]],
+) -> (f64, f64) {
+    let geometry = *field.geometry();
+    let k = geometry.cells_per_m() as f32;
+    let (s, c) = pose.theta.sin_cos();
+    let (s, c) = (s as f32, c as f32);
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for &[px, py] in hits {
+        let x = pose.x as f32 + c * px - s * py;
+        let y = pose.y as f32 + s * px + c * py;
+        let cell = geometry.cell_of(crate::geometry::Point2::new(x as f64, y as f64));
+        if grid.is_known(cell) {
+            n += 1;
+            sum += field.sample(x * k, y * k) as f64;
+        }
+    }
+    let mean = if n > 0 { sum / n as f64 } else { 0.0 };
+    (mean, n as f64 / hits.len().max(1) as f64)
+}
+
+/// What the wide search did at one processed scan.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct WideOutcome {
+    /// Whether the search ran.
+    pub ran: bool,
+    /// Whether its correction was applied.
+    pub applied: bool,
+    /// The correction, prediction⁻¹ ⊕ wide pose (robot frame), when it ran.
+    pub correction: Option<Pose2>,
+    /// Agreement of the local match of the best particle.
+    pub local_agreement: f64,
+    /// Share of the best particle's endpoints in observed cells at its local match.
+    pub local_overlap: f64,
+    /// Agreement of the wide match, when it ran.
+    pub wide_agreement: Option<f64>,
+    /// Share of endpoints in observed cells at the wide match, when it ran.
+    pub wide_overlap: Option<f64>,
+    /// Search nodes evaluated.
+    pub nodes: u64,
+    /// Whether the applied correction exceeds 3 standard deviations of the motion model
+    /// for the odometry step in some component: the scans overrode the odometry.
+    pub beyond_motion_3_sigma: bool,
+}
+
+/// The wide search's state over a run: the recent agreements the trigger compares with.
+#[derive(Debug, Clone, Default)]
+pub struct WideSearch {
+    recent: VecDeque<f64>,
+}
+
+impl WideSearch {
+    /// Decides whether to search around `predicted` (the best particle's prediction), and
+    /// searches. `path_m` is the odometry's path since the last processed scan. Returns the
+    /// outcome; `correction` is set and `applied` true when the particles should move.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run(
+        &mut self,
+        cfg: &WideSearchConfig,
+        matcher: &MatcherConfig,
+        field: &LikelihoodField,
+        grid: &TiledGrid,
+        predicted: Pose2,
+        hits: &[[f32; 2]],
+        path_m: f64,
+    ) -> WideOutcome {
+        let mut out = WideOutcome::default();
+        if cfg.mode == WideSearchMode::Off || hits.is_empty() {
+            return out;
+        }
+        let local = hill_climb(field, predicted, hits, matcher);
+        let (local_agreement, local_overlap) = agreement(field, grid, local.pose, hits);
+        out.local_agreement = local_agreement;
+        out.local_overlap = local_overlap;
+        let median = median(&self.recent);
+        self.recent.push_back(local_agreement);
+        if self.recent.len() > cfg.history {
+            self.recent.pop_front();
+        }
+        let poor = median.is_some_and(|m| local_agreement < cfg.trigger_ratio * m);
+        if !(cfg.mode == WideSearchMode::Always || poor) {
+            return out;
+        }
+        out.ran = true;
+        let near: Vec<[f32; 2]> = hits
+            .iter()
+            .copied()
+            .filter(|&[x, y]| ((x * x + y * y) as f64) <= cfg.max_range_m * cfg.max_range_m)
+            .collect();
+        let near: Vec<[f32; 2]> = near
+            .iter()
+            .copied()
+            .step_by(near.len().div_ceil(MAX_SEARCH_POINTS).max(1))
+            .collect();
+        if near.is_empty() {
+            return out;
+        }
+        let window = SearchWindow {
+            linear_m: cfg.linear_window_m.max(cfg.step_factor * path_m),
+            angular_rad: cfg.angular_window_rad,
+        };
+        let geometry = field.geometry();
+        let reach = cfg.max_range_m + window.linear_m;
+        let lo = geometry.cell_of(crate::geometry::Point2::new(
+            predicted.x - reach,
+            predicted.y - reach,
+        ));
+        let hi = geometry.cell_of(crate::geometry::Point2::new(
+            predicted.x + reach,
+            predicted.y + reach,
+        ));
+        let patch = max_pool_2x(&field.score_patch(lo, hi));
+        let grids = PrecomputedGrids::new(&patch, SEARCH_DEPTH);
+        let Some(m) = branch_and_bound(&grids, &near, predicted, &window, 0.0) else {
+            return out;
+        };
+        out.nodes = m.nodes_visited;
+        let wide = hill_climb(field, m.pose, hits, matcher);
+        let (wide_agreement, wide_overlap) = agreement(field, grid, wide.pose, hits);
+        out.wide_agreement = Some(wide_agreement);
+        out.wide_overlap = Some(wide_overlap);
+        out.correction = Some(predicted.between(wide.pose));
+        let typical = median.unwrap_or(wide_agreement);
+        out.applied = wide_agreement > local_agreement + cfg.min_gain
+            && wide_agreement >= cfg.accept_ratio * typical
+            && wide_overlap >= 0.5 * local_overlap;
+        if out.applied {
+            // The corrected scan is the new normal, not the poor one.
+            if let Some(last) = self.recent.back_mut() {
+                *last = wide_agreement;
+            }
+        }
+        out
+    }
+}
+
+/// Levels of the precomputed grids: blocks of up to 2^5 = 32 cells (3.2 m at 10 cm).
+const SEARCH_DEPTH: usize = 6;
+
+/// The search uses at most this many endpoints, evenly spread over the scan.
+const MAX_SEARCH_POINTS: usize = 120;
+
+/// The patch at half the resolution, each cell the maximum of the 2 × 2 cells it covers:
+/// the search runs on a grid of twice the map's cell size (a quarter of the translations,
+/// half the headings) and the hill climb that follows restores the map's resolution.
+fn max_pool_2x(p: &ScorePatch) -> ScorePatch {
+    let (w, h) = (p.width.div_ceil(2), p.height.div_ceil(2));
+    let mut values = vec![0.0f32; w * h];
+    for row in 0..p.height {
+        for col in 0..p.width {
+            let v = &mut values[(row / 2) * w + col / 2];
+            *v = v.max(p.values[row * p.width + col]);
+        }
+    }
+    ScorePatch {
+        origin_x_m: p.origin_x_m + 0.5 * p.resolution_m,
+        origin_y_m: p.origin_y_m + 0.5 * p.resolution_m,
+        resolution_m: 2.0 * p.resolution_m,
+        width: w,
+        height: h,
+        values,
+    }
+}
+
+fn median(v: &VecDeque<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut s: Vec<f64> = v.iter().copied().collect();
+    s.sort_by(f64::total_cmp);
+    Some(s[s.len() / 2])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Point2;
+    use crate::grid::{InsertScratch, WorldBeam};
+    use crate::matching::hill_climb::tests::room;
+    use crate::matching::FieldConfig;
+    use rand::{Rng, SeedableRng};
+
+    /// The hill climb's test room, with its inside observed as free from the origin.
+    fn observed_room() -> (TiledGrid, Vec<[f32; 2]>) {
+        let (mut grid, hits) = room();
+        let beams: Vec<WorldBeam> = hits
+            .iter()
+            .map(|&[x, y]| WorldBeam {
+                end: Point2::new(x as f64, y as f64),
+                hit: true,
+            })
+            .collect();
+        grid.insert_scan(Point2::new(0.0, 0.0), &beams, &mut InsertScratch::default())
+            .unwrap();
+        (grid, hits)
+    }
+
+    fn always() -> WideSearchConfig {
+        WideSearchConfig {
+            mode: WideSearchMode::Always,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn the_search_recovers_predictions_up_to_a_metre_and_thirty_degrees_off() {
+        let (grid, hits) = observed_room();
+        let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(9);
+        for _ in 0..20 {
+            let predicted = Pose2::new(
+                rng.gen_range(-0.8..0.8),
+                rng.gen_range(-0.6..0.6),
+                rng.gen_range(-30.0f64..30.0).to_radians(),
+            );
+            let mut search = WideSearch::default();
+            let out = search.run(
+                &always(),
+                &MatcherConfig::default(),
+                &field,
+                &grid,
+                predicted,
+                &hits,
+                0.0,
+            );
+            assert!(out.ran, "from {predicted:?}: {out:?}");
+            // The search's own answer, whether or not the local match was good enough.
+            let found = predicted.compose(out.correction.unwrap());
+            assert!(
+                found.translation_norm() < 0.03 && found.theta.abs() < 1f64.to_radians(),
+                "from {predicted:?} the search ended at {found:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_good_local_match_is_kept_and_auto_does_not_search_when_matches_are_normal() {
+        let (grid, hits) = observed_room();
+        let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
+        let predicted = Pose2::new(0.02, -0.01, 0.01);
+        let out = WideSearch::default().run(
+            &always(),
+            &MatcherConfig::default(),
+            &field,
+            &grid,
+            predicted,
+            &hits,
+            0.0,
+        );
+        assert!(out.ran && !out.applied, "{out:?}");
+        let mut search = WideSearch::default();
+        for _ in 0..5 {
+            let out = search.run(
+                &WideSearchConfig::default(),
+                &MatcherConfig::default(),
+                &field,
+                &grid,
+                predicted,
+                &hits,
+                0.0,
+            );
+            assert!(!out.ran, "{out:?}");
+        }
+        // That auto does search, and takes the match, where the hill climb fails is
+        // pinned end to end on maps/faults (tests/mapping.rs).
+    }
+
+    #[test]
+    fn agreement_ignores_endpoints_in_unobserved_cells() {
+        let (grid, hits) = observed_room();
+        let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
+        let (a, overlap) = agreement(&field, &grid, Pose2::IDENTITY, &hits);
+        assert!(a > 0.9 && overlap > 0.99, "{a} {overlap}");
+        // Far away from the room every endpoint is in unobserved space.
+        let (a, overlap) = agreement(&field, &grid, Pose2::new(100.0, 0.0, 0.0), &hits);
+        assert_eq!((a, overlap), (0.0, 0.0));
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        let c = WideSearchConfig {
+            trigger_ratio: 1.5,
+            ..Default::default()
+        };
+        assert!(c.validate().unwrap_err().contains("trigger_ratio"));
+    }
+}
