@@ -2,7 +2,7 @@
 //! atomically at the end (temp file + rename, see [`crate::export::atomic`]).
 
 use crate::export::{
-    save_map, save_preview, write_bytes_atomically, write_tum, ExportError, OccupancyImage,
+    save_map, save_preview_marked, write_bytes_atomically, write_tum, ExportError, OccupancyImage,
     StampedPose,
 };
 use crate::geometry::Pose2;
@@ -88,13 +88,24 @@ impl OutputDir {
     /// Writes `map.pgm` + `map.yaml` (map_server) and the preview `map.png` with the
     /// trajectory drawn on it.
     pub fn write_map(&self, map: &OccupancyImage, trajectory: &[Pose2]) -> Result<(), OutputError> {
+        self.write_map_marked(map, trajectory, &[])
+    }
+
+    /// [`OutputDir::write_map`] with the poses in `marked` (e.g. the stretches the map
+    /// check found disagreeing) drawn in the preview's disagreement colour.
+    pub fn write_map_marked(
+        &self,
+        map: &OccupancyImage,
+        trajectory: &[Pose2],
+        marked: &[std::ops::Range<usize>],
+    ) -> Result<(), OutputError> {
         save_map(map, &self.file("map.pgm"), &self.file("map.yaml"))?;
         let scale = if map.width.max(map.height) < 800 {
             2
         } else {
             1
         };
-        save_preview(map, trajectory, &self.file("map.png"), scale)?;
+        save_preview_marked(map, trajectory, marked, &self.file("map.png"), scale)?;
         Ok(())
     }
 

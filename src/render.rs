@@ -20,6 +20,18 @@ pub struct RenderConfig {
     pub limits: MapLimits,
 }
 
+impl RenderConfig {
+    /// The rendering the mapper with `cfg` uses, at `resolution_m`.
+    pub fn of_mapper(cfg: &crate::filter::MapperConfig, resolution_m: f64) -> Self {
+        RenderConfig {
+            resolution_m,
+            max_usable_range_m: cfg.max_usable_range_m,
+            sensor: cfg.sensor,
+            limits: cfg.limits,
+        }
+    }
+}
+
 /// Errors of rendering.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {

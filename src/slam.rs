@@ -1,6 +1,7 @@
 //! The whole mapping job on a sequence of scans: run the particle filter, give every scan
 //! a pose, refine the poses against the final map, and render the final map.
 
+use crate::check::{check_map, CheckError, CheckReport};
 use crate::export::StampedPose;
 use crate::filter::{Mapper, MapperConfig, MapperError, StepStats};
 use crate::geometry::Pose2;
@@ -21,6 +22,9 @@ pub enum SlamError {
     /// Rendering failed.
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// The map check failed.
+    #[error(transparent)]
+    Check(#[from] CheckError),
     /// No scans were given.
     #[error("no scans to map")]
     NoScans,
@@ -42,6 +46,8 @@ pub struct SlamOutput {
     pub map: TiledGrid,
     /// Odometry steps replaced by no motion.
     pub odometry_glitches: usize,
+    /// Every scan checked against `map` (`None` when the check is off).
+    pub check: Option<CheckReport>,
     /// Where the time went.
     pub timings: Timings,
 }
@@ -80,6 +86,8 @@ pub struct Timings {
     pub refine_s: f64,
     /// Rendering the final map.
     pub render_s: f64,
+    /// Checking every scan against the final map.
+    pub check_s: f64,
 }
 
 /// Pose of every scan from the processed poses: a processed scan gets its pose, a skipped
@@ -119,6 +127,24 @@ pub fn refine_poses(
             hill_climb(&field, start, &prepared.hits, &cfg.matcher).pose
         })
         .collect()
+}
+
+/// The check of a given trajectory (another run's, another mapper's): the map `poses`
+/// imply, rendered as [`map_scans`] renders its final map, and every scan checked
+/// against it.
+pub fn check_trajectory(
+    scans: &[Scan],
+    poses: &[Pose2],
+    cfg: &MapperConfig,
+    map_resolution_m: f64,
+) -> Result<(TiledGrid, CheckReport), SlamError> {
+    let map = render_map(
+        scans,
+        poses,
+        &RenderConfig::of_mapper(cfg, map_resolution_m),
+    )?;
+    let report = check_map(scans, poses, &map, cfg.max_usable_range_m, &cfg.check)?;
+    Ok((map, report))
 }
 
 /// Runs the mapper over `scans` and produces a pose for every scan and the final map at
@@ -166,12 +192,7 @@ pub fn map_scans_cancellable(
     let mut poses = poses_from_odometry(scans, &processed);
     timings.filter_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let render_cfg = |resolution_m| RenderConfig {
-        resolution_m,
-        max_usable_range_m: cfg.max_usable_range_m,
-        sensor: cfg.sensor,
-        limits: cfg.limits,
-    };
+    let render_cfg = |resolution_m| RenderConfig::of_mapper(cfg, resolution_m);
     if cfg.refine.enabled {
         let mut grid = best.grid;
         for pass in 0..cfg.refine.passes.max(1) {
@@ -188,7 +209,15 @@ pub fn map_scans_cancellable(
     let t2 = Instant::now();
     let map = render_map(scans, &poses, &render_cfg(map_resolution_m))?;
     timings.render_s = t2.elapsed().as_secs_f64();
+    let t3 = Instant::now();
+    let check = cfg
+        .check
+        .enabled
+        .then(|| check_map(scans, &poses, &map, cfg.max_usable_range_m, &cfg.check))
+        .transpose()?;
+    timings.check_s = t3.elapsed().as_secs_f64();
     Ok(SlamOutput {
+        check,
         timings,
         poses,
         processed,

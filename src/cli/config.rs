@@ -63,6 +63,30 @@ pub struct FilterFlags {
     /// Do not refine every scan's pose against the final map (GMapping's behaviour).
     #[arg(long)]
     pub no_refine: bool,
+    /// Do not check every scan against the final map.
+    #[arg(long)]
+    pub no_check: bool,
+    /// Map check: an endpoint agrees within this distance of a wall, metres (default 0.1).
+    #[arg(long, value_name = "M")]
+    pub check_tolerance: Option<f64>,
+    /// Map check: scans in the running median of each scan's agreement (default 9).
+    #[arg(long, value_name = "SCANS")]
+    pub check_window: Option<usize>,
+    /// Map check: a ray sees through a wall farther than this before its end, m (default 0.3).
+    #[arg(long, value_name = "M")]
+    pub check_margin: Option<f64>,
+    /// Map check: a cell is a wall above this occupancy probability (default 0.95).
+    #[arg(long, value_name = "P")]
+    pub check_wall_probability: Option<f64>,
+    /// Map check: a scan is low below (1 - this) × the run's median agreement (default 0.5).
+    #[arg(long, value_name = "SHARE")]
+    pub check_drop: Option<f64>,
+    /// Map check: a stretch has at least this many low scans (default 5).
+    #[arg(long, value_name = "SCANS")]
+    pub check_min_scans: Option<usize>,
+    /// Map check: low scans at most this many scans apart form one stretch (default 10).
+    #[arg(long, value_name = "SCANS")]
+    pub check_merge_gap: Option<usize>,
     /// Largest map side, metres (default 2000): a bound against garbage poses.
     #[arg(long, value_name = "M")]
     pub max_extent: Option<f64>,
@@ -101,6 +125,13 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("matcher.minimum_score", "--minimum-score"),
     ("matcher.beam_skip", "--beam-skip"),
     ("field.sigma_m", "--field-sigma"),
+    ("check.endpoint_tolerance_m", "--check-tolerance"),
+    ("check.window_scans", "--check-window"),
+    ("check.see_through_margin_m", "--check-margin"),
+    ("check.wall_probability", "--check-wall-probability"),
+    ("check.relative_drop", "--check-drop"),
+    ("check.min_scans", "--check-min-scans"),
+    ("check.merge_gap_scans", "--check-merge-gap"),
     ("limits.max_extent_m", "--max-extent"),
     ("limits.max_map_memory_mib", "--max-map-memory"),
 ];
@@ -153,6 +184,16 @@ impl FilterFlags {
         if self.no_refine {
             cfg.refine.enabled = false;
         }
+        if self.no_check {
+            cfg.check.enabled = false;
+        }
+        set!(self.check_tolerance, cfg.check.endpoint_tolerance_m);
+        set!(self.check_window, cfg.check.window_scans);
+        set!(self.check_margin, cfg.check.see_through_margin_m);
+        set!(self.check_wall_probability, cfg.check.wall_probability);
+        set!(self.check_drop, cfg.check.relative_drop);
+        set!(self.check_min_scans, cfg.check.min_scans);
+        set!(self.check_merge_gap, cfg.check.merge_gap_scans);
         if let Err(e) = cfg.validate() {
             let msg = e.0;
             let hint = FLAG_OF_KEY

@@ -4,12 +4,14 @@ use super::config::{FilterFlags, RunFlags};
 use super::input::InputFlags;
 use super::memory::resident_bytes;
 use super::progress::progress_bar;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
+use gridslam::check::CheckReport;
+use gridslam::export::{poses_for_scans, read_tum};
 use gridslam::filter::{MapperConfig, StepStats};
 use gridslam::log::{LogStats, NoReturnMarker};
 use gridslam::output::OutputDir;
-use gridslam::slam::{map_scans_cancellable, SlamError, Timings};
+use gridslam::slam::{check_trajectory, map_scans_cancellable, SlamError, Timings};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -34,6 +36,10 @@ pub struct MapArgs {
     /// No progress bar.
     #[arg(long, short = 'q')]
     pub quiet: bool,
+    /// Do not map: check this TUM trajectory (any mapper's, matched to the scans by
+    /// timestamp) against the map it implies. Writes map.pgm, map.yaml, map.png, check.json.
+    #[arg(long, value_name = "TRAJECTORY.tum")]
+    pub check_only: Option<PathBuf>,
     #[command(flatten)]
     pub input: InputFlags,
     #[command(flatten)]
@@ -72,6 +78,7 @@ struct RunStats<'a> {
     memory_samples: Vec<MemorySample>,
     log_stats: &'a LogStats,
     steps: &'a [StepStats],
+    check: Option<&'a CheckReport>,
 }
 
 pub fn run(args: &MapArgs) -> Result<()> {
@@ -83,6 +90,9 @@ pub fn run(args: &MapArgs) -> Result<()> {
         "--map-resolution is {map_resolution}, must lie in (0, 10] metres"
     );
     let out = OutputDir::prepare(&args.output, args.force)?;
+    if let Some(tum) = &args.check_only {
+        return check_only(args, &cfg, map_resolution, tum, &out);
+    }
     let log = args.input.load(&args.log)?;
     if let Some(NoReturnMarker {
         range_m, readings, ..
@@ -128,7 +138,12 @@ pub fn run(args: &MapArgs) -> Result<()> {
     let stamped = output.stamped_poses(&log.scans);
     let image = output.map.to_image(10);
     out.write_trajectory(&stamped)?;
-    out.write_map(&image, &output.poses)?;
+    let marked = output
+        .check
+        .as_ref()
+        .map(CheckReport::stretch_ranges)
+        .unwrap_or_default();
+    out.write_map_marked(&image, &output.poses, &marked)?;
     out.write_toml("config.toml", &cfg)?;
     let write_s = t_write.elapsed().as_secs_f64();
     let stats = RunStats {
@@ -152,6 +167,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
         memory_samples: samples,
         log_stats: &log.stats,
         steps: &output.stats,
+        check: output.check.as_ref(),
     };
     out.write_json("stats.json", &stats)?;
     if !args.quiet {
@@ -164,5 +180,42 @@ pub fn run(args: &MapArgs) -> Result<()> {
             out.path().display()
         );
     }
+    if let Some(check) = &output.check {
+        // The check's one line is the result, not progress: printed even with --quiet.
+        eprintln!("{check}");
+    }
+    Ok(())
+}
+
+/// `--check-only`: the check of a given trajectory, no mapping.
+fn check_only(
+    args: &MapArgs,
+    cfg: &MapperConfig,
+    map_resolution: f64,
+    tum: &std::path::Path,
+    out: &OutputDir,
+) -> Result<()> {
+    let log = args.input.load(&args.log)?;
+    let trajectory = read_tum(tum)?;
+    let total = log.scans.len();
+    let (scans, poses) = poses_for_scans(log.scans, &trajectory);
+    anyhow::ensure!(
+        !scans.is_empty(),
+        "no scan of '{}' has a pose in '{}' (poses are matched to scans by timestamp)",
+        args.log.display(),
+        tum.display()
+    );
+    let (map, report) = check_trajectory(&scans, &poses, cfg, map_resolution)
+        .with_context(|| format!("checking '{}' on '{}'", tum.display(), args.log.display()))?;
+    out.write_map_marked(&map.to_image(10), &poses, &report.stretch_ranges())?;
+    out.write_json("check.json", &report)?;
+    if !args.quiet && scans.len() < total {
+        eprintln!(
+            "{} of {total} scans have a pose in '{}'; the others are not checked",
+            scans.len(),
+            tum.display()
+        );
+    }
+    eprintln!("{report}");
     Ok(())
 }

@@ -3,11 +3,10 @@
 use super::input::InputFlags;
 use anyhow::{Context, Result};
 use clap::Args;
-use gridslam::export::read_tum;
+use gridslam::export::{poses_for_scans, read_tum};
 use gridslam::filter::MapperConfig;
 use gridslam::output::OutputDir;
 use gridslam::render::{render_map, RenderConfig};
-use std::collections::HashMap;
 use std::path::PathBuf;
 
 /// Render the map of a log with known poses (e.g. ground truth or another tool's result).
@@ -48,21 +47,8 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let out = OutputDir::prepare(&args.output, args.force)?;
     let log = args.input.load(&args.log)?;
     let trajectory = read_tum(&args.poses)?;
-    // Match by timestamp (microseconds, as the logs write them); first pose wins.
-    let mut by_time = HashMap::new();
-    for p in &trajectory {
-        by_time
-            .entry((p.timestamp_s * 1e6).round() as i64)
-            .or_insert(p.pose);
-    }
-    let mut scans = Vec::new();
-    let mut poses = Vec::new();
-    for s in log.scans {
-        if let Some(&p) = by_time.get(&((s.timestamp_s * 1e6).round() as i64)) {
-            poses.push(p);
-            scans.push(s);
-        }
-    }
+    let total_scans = log.scans.len();
+    let (scans, poses) = poses_for_scans(log.scans, &trajectory);
     anyhow::ensure!(
         !scans.is_empty(),
         "no scan of '{}' has a pose in '{}' (poses are matched to scans by timestamp)",
@@ -81,7 +67,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     eprintln!(
         "rendered {} scans ({} of the log had no pose) -> {}",
         scans.len(),
-        log.stats.scans as usize - scans.len(),
+        total_scans - scans.len(),
         out.path().display()
     );
     Ok(())

@@ -11,5 +11,5 @@ pub use atomic::{write_atomically, write_bytes_atomically};
 pub use error::ExportError;
 pub use map_image::{CellState, OccupancyImage};
 pub use map_server::{load_map, save_map, MapMode, MapYaml};
-pub use preview::save_preview;
-pub use trajectory::{format_tum, read_tum, write_tum, StampedPose};
+pub use preview::{save_preview, save_preview_marked};
+pub use trajectory::{format_tum, poses_for_scans, read_tum, write_tum, StampedPose};

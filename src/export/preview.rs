@@ -2,7 +2,9 @@
 //!
 //! Same orientation as the PGM (top row = largest y). Free cells are near-white, occupied
 //! black, unknown grey (the PGM's grey levels); the trajectory is a blue polyline with a green
-//! square at the start and a red one at the end. The map's yaw is ignored (gridslam writes 0).
+//! square at the start and a red one at the end. Stretches of the trajectory the map check
+//! found disagreeing with the map are drawn in magenta, three pixels wide. The map's yaw is
+//! ignored (gridslam writes 0).
 
 use super::atomic::write_bytes_atomically;
 use super::error::ExportError;
@@ -19,6 +21,8 @@ pub const OCCUPIED_RGB: [u8; 3] = [0, 0, 0];
 pub const UNKNOWN_RGB: [u8; 3] = [205, 205, 205];
 /// Colour of the trajectory line.
 pub const TRAJECTORY_RGB: [u8; 3] = [20, 90, 255];
+/// Colour of the trajectory where the map check found it disagreeing with the map.
+pub const DISAGREE_RGB: [u8; 3] = [230, 0, 200];
 /// Colour of the start marker.
 pub const START_RGB: [u8; 3] = [0, 190, 0];
 /// Colour of the end marker.
@@ -38,7 +42,20 @@ pub fn save_preview(
     path: &Path,
     scale: u32,
 ) -> Result<(), ExportError> {
-    let canvas = render(image, trajectory, scale, path)?;
+    save_preview_marked(image, trajectory, &[], path, scale)
+}
+
+/// [`save_preview`] with the trajectory's poses in `marked` (ranges of pose indices, e.g.
+/// the stretches the map check found disagreeing) drawn in [`DISAGREE_RGB`], three pixels
+/// wide.
+pub fn save_preview_marked(
+    image: &OccupancyImage,
+    trajectory: &[Pose2],
+    marked: &[std::ops::Range<usize>],
+    path: &Path,
+    scale: u32,
+) -> Result<(), ExportError> {
+    let canvas = render(image, trajectory, marked, scale, path)?;
     let mut png = Vec::new();
     image::codecs::png::PngEncoder::new(&mut png)
         .write_image(
@@ -103,6 +120,7 @@ impl Canvas {
 fn render(
     image: &OccupancyImage,
     trajectory: &[Pose2],
+    marked: &[std::ops::Range<usize>],
     scale: u32,
     path: &Path,
 ) -> Result<Canvas, ExportError> {
@@ -194,6 +212,22 @@ fn render(
         };
         if let Some((a, b)) = clip(a, b, w_f, h_f) {
             canvas.line(pixel(a), pixel(b), TRAJECTORY_RGB);
+        }
+    }
+    for range in marked {
+        let Some(poses) = trajectory.get(range.start..range.end.min(trajectory.len())) else {
+            continue;
+        };
+        for pair in poses.windows(2) {
+            let (Some(a), Some(b)) = (to_canvas(&pair[0]), to_canvas(&pair[1])) else {
+                continue;
+            };
+            if let Some((a, b)) = clip(a, b, w_f, h_f) {
+                let ((ax, ay), (bx, by)) = (pixel(a), pixel(b));
+                for (dx, dy) in [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)] {
+                    canvas.line((ax + dx, ay + dy), (bx + dx, by + dy), DISAGREE_RGB);
+                }
+            }
         }
     }
     let half = i64::from(scale.max(2));

@@ -26,6 +26,27 @@ pub struct StampedPose {
     pub pose: Pose2,
 }
 
+/// Pairs each scan with its pose in `trajectory`, matched by timestamp (to the
+/// microsecond, as the logs write them; the first pose with a timestamp wins). Scans
+/// without a pose are left out; returns the kept scans and their poses.
+pub fn poses_for_scans(
+    scans: Vec<crate::log::Scan>,
+    trajectory: &[StampedPose],
+) -> (Vec<crate::log::Scan>, Vec<Pose2>) {
+    let key = |t: f64| (t * 1e6).round() as i64;
+    let mut by_time = std::collections::HashMap::new();
+    for p in trajectory {
+        by_time.entry(key(p.timestamp_s)).or_insert(p.pose);
+    }
+    scans
+        .into_iter()
+        .filter_map(|s| {
+            let pose = *by_time.get(&key(s.timestamp_s))?;
+            Some((s, pose))
+        })
+        .unzip()
+}
+
 /// The index and a description of the first pose with a non-finite value.
 fn first_non_finite(poses: &[StampedPose]) -> Option<(usize, String)> {
     poses

@@ -46,6 +46,8 @@ pub struct MapperConfig {
     pub limits: MapLimits,
     /// Refinement of every scan's pose against the final map.
     pub refine: RefineConfig,
+    /// The consistency check of every scan against the final map.
+    pub check: crate::check::CheckConfig,
 }
 
 /// Refinement of the final trajectory: every scan (processed or not) is matched against
@@ -87,6 +89,7 @@ impl Default for MapperConfig {
             sensor: LogOddsConfig::default(),
             limits: MapLimits::default(),
             refine: RefineConfig::default(),
+            check: crate::check::CheckConfig::default(),
         }
     }
 }
@@ -132,6 +135,9 @@ impl MapperConfig {
                 self.refine.passes
             ));
         }
+        self.check
+            .validate()
+            .map_err(|m| ConfigError(format!("check.{m}")))?;
         self.motion.validate().map_err(ConfigError)?;
         self.matcher
             .validate()
