@@ -227,3 +227,86 @@ fn refinement_does_not_make_the_trajectory_worse() {
         "refined {with} vs unrefined {without}"
     );
 }
+
+/// The map check of `cfg` on a bundled log: (ATE, the check's report).
+fn map_and_check(b: &Bundled, cfg: &MapperConfig) -> (f64, gridslam::check::CheckReport) {
+    let out = map_scans(&b.scans, cfg, 0.05, &mut |_| {}).unwrap();
+    let est: Vec<(f64, Pose2)> = b
+        .scans
+        .iter()
+        .zip(&out.poses)
+        .map(|(s, &p)| (s.timestamp_s, p))
+        .collect();
+    let e = ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
+        .unwrap()
+        .rmse_m;
+    (e, out.check.expect("the check runs by default"))
+}
+
+#[test]
+fn the_map_check_flags_the_folded_loop_and_passes_the_good_maps() {
+    // Calibration on simulated truth (README, "Map check"): one particle without
+    // refinement folds the loop (ATE 0.29-0.45 m over seeds 0-4) and is flagged; the
+    // defaults map both bundled logs within centimetres and are not.
+    let loop_log = bundled("loop");
+    for seed in [0, 1] {
+        let folded = MapperConfig {
+            particles: 1,
+            seed,
+            refine: RefineConfig {
+                enabled: false,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let (e, check) = map_and_check(&loop_log, &folded);
+        eprintln!("loop, 1 particle, no refinement, seed {seed}: ATE {e:.3} m; {check}");
+        assert!(e > 0.15, "seed {seed} did not fold (ATE {e} m)");
+        assert!(!check.stretches.is_empty(), "fold not flagged: {check}");
+        // The stretch lies where the lap's two passes of the west corridor meet.
+        assert!(check
+            .stretches
+            .iter()
+            .any(|s| s.last_scan - s.first_scan >= 50));
+    }
+    for name in ["loop", "office"] {
+        let b = bundled(name);
+        let (e, check) = map_and_check(&b, &MapperConfig::default());
+        eprintln!("{name}, defaults: ATE {e:.3} m; {check}");
+        assert!(e < 0.1, "{name}: ATE {e} m");
+        assert!(check.stretches.is_empty(), "{name}: false alarm: {check}");
+        assert!(check.agreement > 0.95, "{name}: {check}");
+        assert_eq!(check.scans.len(), b.scans.len());
+    }
+}
+
+#[test]
+fn the_map_check_flags_a_true_trajectory_bent_where_the_bent_end_meets_the_start() {
+    // The true trajectory passes the check. Bent by 3 degrees two thirds of the way round
+    // (every later pose turned about the pose at the bend, as a mapper without a loop
+    // closure would leave it), its end comes back beside the start instead of onto it: the
+    // check flags the passes there, in the west corridor, and nothing on the way round.
+    let b = bundled("loop");
+    let cfg = MapperConfig::default();
+    let truth: Vec<Pose2> = b.truth.iter().map(|&(_, p)| p).collect();
+    assert_eq!(truth.len(), b.scans.len());
+    let (_, check) = gridslam::slam::check_trajectory(&b.scans, &truth, &cfg, 0.05).unwrap();
+    assert!(check.stretches.is_empty(), "truth flagged: {check}");
+    let bend = 1800;
+    let pivot = Pose2::new(truth[bend].x, truth[bend].y, 0.0);
+    let turn = pivot.compose(Pose2::new(0.0, 0.0, 3f64.to_radians()));
+    let mut poses = truth.clone();
+    for p in &mut poses[bend..] {
+        *p = turn.compose(pivot.between(*p));
+    }
+    let (_, check) = gridslam::slam::check_trajectory(&b.scans, &poses, &cfg, 0.05).unwrap();
+    eprintln!("{check}");
+    assert!(!check.stretches.is_empty(), "bend not flagged: {check}");
+    for s in &check.stretches {
+        let near_end = poses[bend..]
+            .iter()
+            .any(|p| (p.x - s.worst_x_m).hypot(p.y - s.worst_y_m) < 3.0);
+        assert!(near_end, "stretch away from where the passes meet: {s:?}");
+        assert!((s.start_s - b.scans[s.first_scan].timestamp_s).abs() < 1e-9);
+    }
+}
