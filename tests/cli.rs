@@ -447,3 +447,65 @@ fn a_closed_stdout_pipe_ends_quietly_instead_of_panicking() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert!(out.status.success(), "{stderr}");
 }
+
+#[test]
+fn map_ends_with_the_check_line_and_check_only_checks_a_given_trajectory() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let log = short_office_log(tmp.path(), 1200);
+    gridslam()
+        .args(["map", "-q", "--particles", "4", "-o"])
+        .arg(&out)
+        .arg(&log)
+        .assert()
+        .success()
+        .stderr(predicate::str::is_match("map check: [0-9.]+ % of beams agree; ").unwrap());
+    // The check is per scan, aligned with the trajectory's rows.
+    let rows: Vec<String> = std::fs::read_to_string(out.join("trajectory.tum"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split(' ').next().unwrap().to_string())
+        .collect();
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap()).unwrap();
+    let scans = stats["check"]["scans"].as_array().unwrap();
+    assert_eq!(scans.len(), rows.len());
+    let t0: f64 = rows[0].parse().unwrap();
+    assert!((scans[0]["timestamp_s"].as_f64().unwrap() - t0).abs() < 1e-6);
+    assert!(stats["timings"]["check_s"].as_f64().unwrap() >= 0.0);
+
+    // The same trajectory checked on its own gives the same verdict.
+    let again = tmp.path().join("again");
+    gridslam()
+        .args(["map", "-q", "--check-only"])
+        .arg(out.join("trajectory.tum"))
+        .arg("-o")
+        .arg(&again)
+        .arg(&log)
+        .assert()
+        .success()
+        .stderr(predicate::str::contains("map check: "));
+    let check: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(again.join("check.json")).unwrap()).unwrap();
+    assert_eq!(check["scans"].as_array().unwrap().len(), rows.len());
+    assert_eq!(check["stretches"], stats["check"]["stretches"]);
+    assert!(again.join("map.png").exists() && !again.join("trajectory.tum").exists());
+
+    // --no-check leaves the check out.
+    gridslam()
+        .args([
+            "map",
+            "-q",
+            "--no-check",
+            "--particles",
+            "2",
+            "--force",
+            "-o",
+        ])
+        .arg(&out)
+        .arg(&log)
+        .assert()
+        .success()
+        .stderr(predicate::str::contains("map check").not());
+}

@@ -225,7 +225,8 @@ mod tests {
         // Beams within ±59° of the x axis cross the wall (|y| <= 5 at x = 3).
         assert!(c.through_wall >= 110, "{c:?}");
         assert!(c.agreement() < 0.4, "{c:?}");
-        assert_eq!(c.endpoints_on_wall, 0);
+        // Only beams ending next to the wall's ends (at ±59°) find it.
+        assert!(c.endpoints_on_wall <= 4, "{c:?}");
     }
 
     #[test]

@@ -310,6 +310,26 @@ mod tests {
     }
 
     #[test]
+    fn marked_stretches_are_drawn_in_the_disagreement_colour() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("map.png");
+        let m = map();
+        let traj = [
+            Pose2::new(-0.5, -1.5, 0.0),
+            Pose2::new(1.6, -1.2, 0.3),
+            Pose2::new(1.7, 0.9, 1.0),
+            Pose2::new(3.2, 0.7, 2.0),
+        ];
+        save_preview_marked(&m, &traj, &[1..3, 7..9], &path, 1).unwrap();
+        let img = load(&path);
+        // Segment 1-2 is marked, segment 0-1 is not; a range past the end is ignored.
+        let (x, y) = px(&m, 1.65, -0.15, 1);
+        assert_eq!(img.get_pixel(x, y).0, DISAGREE_RGB);
+        let (x, y) = px(&m, 0.0, -1.43, 1);
+        assert_eq!(img.get_pixel(x, y).0, TRAJECTORY_RGB);
+    }
+
+    #[test]
     fn trajectory_is_drawn_with_markers_at_its_ends() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("map.png");

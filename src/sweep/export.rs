@@ -69,7 +69,7 @@ pub const CSV_HEADER: &str = "index,particles,seed,scans,processed_scans,resampl
 cpu_s,scans_per_s,process_peak_bytes,map_peak_bytes,trajectory_bytes,data_peak_bytes,\
 relations_used,relations_translation_mean_m,relations_translation_std_m,\
 relations_rotation_mean_deg,relations_rotation_std_deg,ate_rmse_m,rpe_translation_rmse_m,\
-rpe_rotation_rmse_deg,map_f1,map_wall_distance_m,diverged";
+rpe_rotation_rmse_deg,map_f1,map_wall_distance_m,diverged,check_agreement,check_stretches";
 
 fn opt<T: ToString>(v: Option<T>) -> String {
     v.map_or(String::new(), |v| v.to_string())
@@ -105,6 +105,8 @@ impl Exporter for CsvExporter {
                 opt(r.map_f1),
                 opt(r.map_wall_distance_m),
                 opt(r.diverged),
+                opt(r.check_agreement),
+                opt(r.check_stretches),
             ];
             out.push_str(&cells.join(","));
             out.push('\n');
@@ -208,6 +210,13 @@ impl Exporter for MarkdownExporter {
                 1,
             ),
             ("resamplings".into(), |r| r.resamplings, 1.0, 0),
+            ("beams agreeing (%)".into(), |r| r.check_agreement, 0.01, 1),
+            (
+                "stretches disagreeing".into(),
+                |r| r.check_stretches,
+                1.0,
+                0,
+            ),
         ];
         let columns: Vec<&Column> = candidates
             .iter()

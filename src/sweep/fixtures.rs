@@ -55,6 +55,8 @@ pub(crate) fn fake_records() -> Vec<RunRecord> {
                     map_f1: None,
                     map_wall_distance_m: None,
                     diverged: Some(t > 0.2),
+                    check_agreement: Some(0.97 - t / 10.0),
+                    check_stretches: Some(usize::from(t > 0.2)),
                     notes: if measured {
                         Vec::new()
                     } else {

@@ -77,6 +77,13 @@ pub struct RunRecord {
     /// Whether the run diverged (see [`super::DivergenceThresholds`]); `None` without a
     /// reference.
     pub diverged: Option<bool>,
+    /// Map check: share of all beams that agree with the final map (`None` when the
+    /// check is off).
+    #[serde(default)]
+    pub check_agreement: Option<f64>,
+    /// Map check: number of stretches that disagree.
+    #[serde(default)]
+    pub check_stretches: Option<usize>,
     /// What could not be measured, and why.
     #[serde(default)]
     pub notes: Vec<String>,
@@ -216,6 +223,8 @@ fn run_one_observed(
         map_f1: None,
         map_wall_distance_m: None,
         diverged: None,
+        check_agreement: out.check.as_ref().map(|c| c.agreement),
+        check_stretches: out.check.as_ref().map(|c| c.stretches.len()),
         notes,
     };
     let eval_err = |source| SweepError::Evaluation {

@@ -152,6 +152,12 @@ pub struct ParticleSummary {
     pub process_peak_bytes: Option<Spread>,
     /// Resampling steps.
     pub resamplings: Option<Spread>,
+    /// Map check: share of the beams that agree with the final map.
+    #[serde(default)]
+    pub check_agreement: Option<Spread>,
+    /// Map check: stretches that disagree.
+    #[serde(default)]
+    pub check_stretches: Option<Spread>,
 }
 
 /// The recommended particle count.
@@ -211,6 +217,8 @@ impl Summary {
                     data_peak_bytes: spread(&|r| Some(r.data_peak_bytes() as f64)),
                     process_peak_bytes: spread(&|r| r.process_peak_bytes.map(|b| b as f64)),
                     resamplings: spread(&|r| Some(r.resamplings as f64)),
+                    check_agreement: spread(&|r| r.check_agreement),
+                    check_stretches: spread(&|r| r.check_stretches.map(|n| n as f64)),
                 }
             })
             .collect();

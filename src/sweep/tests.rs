@@ -83,6 +83,10 @@ fn sharded_simulated_sweep_merges_to_the_unsharded_results() {
         assert!(r.map_wall_distance_m.unwrap() < 0.5);
         assert_eq!(r.diverged, Some(false));
         assert!(r.relations_used.is_none());
+        // The map check's figures are columns of the sweep.
+        let agreement = r.check_agreement.unwrap();
+        assert!(agreement > 0.5 && agreement <= 1.0, "agreement {agreement}");
+        assert!(r.check_stretches.is_some());
     }
     assert_eq!(whole[0].resamplings, 0, "one particle never resamples");
     assert_eq!(s_whole.metric, Some(ErrorMetric::AteRmse));
