@@ -320,12 +320,12 @@ mod tests {
             Pose2::new(1.7, 0.9, 1.0),
             Pose2::new(3.2, 0.7, 2.0),
         ];
-        save_preview_marked(&m, &traj, &[1..3, 7..9], &path, 1).unwrap();
+        save_preview_marked(&m, &traj, &[1..3, 7..9], &path, 4).unwrap();
         let img = load(&path);
         // Segment 1-2 is marked, segment 0-1 is not; a range past the end is ignored.
-        let (x, y) = px(&m, 1.65, -0.15, 1);
+        let (x, y) = px(&m, 1.65, -0.15, 4);
         assert_eq!(img.get_pixel(x, y).0, DISAGREE_RGB);
-        let (x, y) = px(&m, 0.0, -1.43, 1);
+        let (x, y) = px(&m, 0.55, -1.35, 4);
         assert_eq!(img.get_pixel(x, y).0, TRAJECTORY_RGB);
     }
 
