@@ -14,10 +14,11 @@
 //! Why a share of the median and not a number of MADs below it (Hampel's rule): a good
 //! run's agreement is heavy-tailed for innocent reasons (people, glass, clutter), and a
 //! broken run's MAD absorbs its breaks. Measured (README, "Map check"): Intel with the
-//! defaults has a robust spread (1.4826 × MAD) of 0.013 around a level of 0.98 and
-//! innocent dips 25 spreads deep; FR079 with one particle and no refinement has a spread
-//! of 0.27, so that no scan lies even two spreads below its level of 0.71. Its breaks lie
-//! below half that level, and no innocent dip of the good runs does.
+//! defaults has a robust spread (1.4826 × MAD) of 0.014 around a level of 0.98 and
+//! innocent dips to 0.80, 13 spreads below; FR079 with one particle and no refinement has
+//! a spread of 0.27 around 0.71, so that its scans with no agreeing beam lie only 2.6
+//! spreads below. Its breaks lie below half the level, and no innocent dip of the good
+//! runs does.
 
 use super::agreement::BeamCounts;
 use super::CheckConfig;
