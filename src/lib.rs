@@ -9,7 +9,8 @@
 //! corrects the odometry before weighting; resampling happens only when Neff drops below
 //! half the particles ([`filter`]). The best particle's trajectory then gives every scan a
 //! pose, each refined against the final map, and the final map is rendered from them
-//! ([`slam`], [`render`]).
+//! ([`slam`], [`render`]). Last, [`check`] lays every scan onto the final map and says
+//! where they disagree: the stretches of the run where the map is probably folded.
 //!
 //! Data flow: [`log`] (CARMEN reader) → [`slam::map_scans`] → [`export`] (map_server PGM +
 //! YAML, PNG preview, TUM trajectory). [`sim`] makes logs with ground truth, [`eval`]

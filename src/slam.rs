@@ -1,5 +1,6 @@
 //! The whole mapping job on a sequence of scans: run the particle filter, give every scan
-//! a pose, refine the poses against the final map, and render the final map.
+//! a pose, refine the poses against the final map, render the final map, and check every
+//! scan against it ([`crate::check`]).
 
 use crate::check::{check_map, CheckError, CheckReport};
 use crate::export::StampedPose;

@@ -25,15 +25,15 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct BeamCounts {
     /// Beams counted (returns, including those cut at the usable range).
-    pub beams: u32,
+    pub beams: u64,
     /// Beams that ended in a hit within the usable range.
-    pub hits: u32,
+    pub hits: u64,
     /// Hit beams whose endpoint lies on or next to an occupied cell.
-    pub endpoints_on_wall: u32,
+    pub endpoints_on_wall: u64,
     /// Beams whose ray crosses an occupied cell before (the tolerance before) its end.
-    pub through_wall: u32,
+    pub through_wall: u64,
     /// Beams that agree on both counts.
-    pub agreeing: u32,
+    pub agreeing: u64,
 }
 
 impl BeamCounts {
@@ -52,9 +52,12 @@ impl BeamCounts {
     pub fn agreement(&self) -> f64 {
         share(self.agreeing, self.beams, 1.0)
     }
+}
 
-    /// Sum of two counts.
-    pub fn add(self, o: BeamCounts) -> BeamCounts {
+impl std::ops::Add for BeamCounts {
+    type Output = BeamCounts;
+
+    fn add(self, o: BeamCounts) -> BeamCounts {
         BeamCounts {
             beams: self.beams + o.beams,
             hits: self.hits + o.hits,
@@ -65,16 +68,16 @@ impl BeamCounts {
     }
 }
 
-fn share(n: u32, of: u32, empty: f64) -> f64 {
+fn share(n: u64, of: u64, empty: f64) -> f64 {
     if of == 0 {
         empty
     } else {
-        f64::from(n) / f64::from(of)
+        n as f64 / of as f64
     }
 }
 
-/// Counts the beams of `scan` (prepared) at `pose` that agree with `grid`, with an
-/// endpoint tolerance of `tolerance_cells` cells. `beams` is scratch memory.
+/// Counts the beams of `scan` (prepared) at `pose` that agree with `grid`, within
+/// `tolerance`. `beams` is scratch memory.
 pub fn scan_agreement(
     grid: &TiledGrid,
     scan: &PreparedScan,
@@ -93,10 +96,10 @@ pub fn scan_agreement(
         counts.beams += 1;
         let on_wall = b.hit && occupied_near(grid, end, tolerance.endpoint_cells);
         let through = ray_crosses_wall(grid, origin, end, tolerance);
-        counts.hits += u32::from(b.hit);
-        counts.endpoints_on_wall += u32::from(on_wall);
-        counts.through_wall += u32::from(through);
-        counts.agreeing += u32::from((on_wall || !b.hit) && !through);
+        counts.hits += u64::from(b.hit);
+        counts.endpoints_on_wall += u64::from(on_wall);
+        counts.through_wall += u64::from(through);
+        counts.agreeing += u64::from((on_wall || !b.hit) && !through);
     }
     counts
 }

@@ -102,7 +102,7 @@ pub struct ScanCheck {
     /// The scan's timestamp, seconds (as in the trajectory).
     pub timestamp_s: f64,
     /// Beams counted.
-    pub beams: u32,
+    pub beams: u64,
     /// Share of the hit beams whose endpoint lies on or next to an occupied cell.
     pub endpoint_agreement: f64,
     /// Share of the beams whose ray passes through an occupied cell.
@@ -177,9 +177,9 @@ pub fn check_map(
         .collect();
     let timestamps: Vec<f64> = scans.iter().map(|s| s.timestamp_s).collect();
     let (baseline, _, stretches) = stretches::find_stretches(&counts, &timestamps, poses, cfg);
-    let total = counts.iter().fold(BeamCounts::default(), |s, &c| s.add(c));
+    let total = counts.iter().fold(BeamCounts::default(), |s, &c| s + c);
     Ok(CheckReport {
-        beams: u64::from(total.beams),
+        beams: total.beams,
         agreement: total.agreement(),
         endpoint_agreement: total.endpoint_share(),
         see_through: total.through_share(),

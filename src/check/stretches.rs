@@ -123,7 +123,7 @@ pub fn find_stretches(
                 .unwrap_or(first);
             let sum = counts[first..=last]
                 .iter()
-                .fold(BeamCounts::default(), |s, &c| s.add(c));
+                .fold(BeamCounts::default(), |s, &c| s + c);
             stretches.push(Stretch {
                 first_scan: first,
                 last_scan: last,
@@ -152,7 +152,7 @@ pub fn find_stretches(
 mod tests {
     use super::*;
 
-    fn counts(agreeing: u32) -> BeamCounts {
+    fn counts(agreeing: u64) -> BeamCounts {
         BeamCounts {
             beams: 100,
             hits: 100,
@@ -163,10 +163,10 @@ mod tests {
     }
 
     /// A noisy run around `base` % agreement with a dip to `dip` % over scans 400..460.
-    fn run_with_dip(base: u32, dip: u32) -> Vec<BeamCounts> {
-        (0..1000u32)
+    fn run_with_dip(base: u64, dip: u64) -> Vec<BeamCounts> {
+        (0..1000u64)
             .map(|i| {
-                let noise = (i.wrapping_mul(2654435761) >> 29) % 5; // 0..4, deterministic
+                let noise = (i.wrapping_mul(2654435761) >> 13) % 5; // 0..4, deterministic
                 if (400..460).contains(&i) {
                     counts(dip + noise)
                 } else {
