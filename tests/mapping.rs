@@ -111,8 +111,8 @@ fn mapper_beats_odometry_tenfold_and_matches_the_world_on_both_bundled_logs() {
     }
 }
 
-/// The ATE (m) and map quality of `cfg` on a bundled log.
-fn map_and_measure(b: &Bundled, cfg: &MapperConfig) -> (f64, MapQualityReport) {
+/// `cfg` run on a bundled log, and the ATE (m) of its trajectory.
+fn map_bundled(b: &Bundled, cfg: &MapperConfig) -> (gridslam::slam::SlamOutput, f64) {
     let out = map_scans(&b.scans, cfg, 0.05, &mut |_| {}).unwrap();
     let est: Vec<(f64, Pose2)> = b
         .scans
@@ -123,6 +123,12 @@ fn map_and_measure(b: &Bundled, cfg: &MapperConfig) -> (f64, MapQualityReport) {
     let e = ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
         .unwrap()
         .rmse_m;
+    (out, e)
+}
+
+/// The ATE (m) and map quality of `cfg` on a bundled log.
+fn map_and_measure(b: &Bundled, cfg: &MapperConfig) -> (f64, MapQualityReport) {
+    let (out, e) = map_bundled(b, cfg);
     (e, quality(&out.map.to_image(5), &b.world))
 }
 
@@ -230,16 +236,7 @@ fn refinement_does_not_make_the_trajectory_worse() {
 
 /// The map check of `cfg` on a bundled log: (ATE, the check's report).
 fn map_and_check(b: &Bundled, cfg: &MapperConfig) -> (f64, gridslam::check::CheckReport) {
-    let out = map_scans(&b.scans, cfg, 0.05, &mut |_| {}).unwrap();
-    let est: Vec<(f64, Pose2)> = b
-        .scans
-        .iter()
-        .zip(&out.poses)
-        .map(|(s, &p)| (s.timestamp_s, p))
-        .collect();
-    let e = ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
-        .unwrap()
-        .rmse_m;
+    let (out, e) = map_bundled(b, cfg);
     (e, out.check.expect("the check runs by default"))
 }
 

@@ -246,3 +246,96 @@ impl std::fmt::Display for CheckReport {
         write!(f, ")")
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn out_of_range_check_values_are_rejected_by_their_key() {
+        assert!(CheckConfig::default().validate().is_ok());
+        let bad = [
+            (
+                CheckConfig {
+                    relative_drop: 1.0,
+                    ..Default::default()
+                },
+                "relative_drop",
+            ),
+            (
+                CheckConfig {
+                    wall_probability: 0.4,
+                    ..Default::default()
+                },
+                "wall_probability",
+            ),
+            (
+                CheckConfig {
+                    see_through_margin_m: f64::NAN,
+                    ..Default::default()
+                },
+                "see_through_margin_m",
+            ),
+            (
+                CheckConfig {
+                    window_scans: 0,
+                    ..Default::default()
+                },
+                "window_scans",
+            ),
+        ];
+        for (cfg, key) in bad {
+            assert!(cfg.validate().unwrap_err().starts_with(key), "{key}");
+        }
+        let mapper = crate::filter::MapperConfig {
+            check: CheckConfig {
+                min_scans: 0,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert!(mapper
+            .validate()
+            .unwrap_err()
+            .0
+            .starts_with("check.min_scans"));
+    }
+
+    #[test]
+    fn the_summary_line_names_each_stretch_by_time_and_place() {
+        let stretch = |first_scan, start_s: f64| Stretch {
+            first_scan,
+            last_scan: first_scan + 30,
+            start_s,
+            end_s: start_s + 30.0,
+            agreement: 0.3,
+            worst_x_m: -17.2,
+            worst_y_m: 16.4,
+        };
+        let mut report = CheckReport {
+            beams: 1000,
+            agreement: 0.987,
+            endpoint_agreement: 0.99,
+            see_through: 0.01,
+            baseline: Baseline {
+                level: 0.98,
+                spread: 0.01,
+                threshold: 0.49,
+            },
+            log_start_s: 1000.0,
+            stretches: vec![],
+            scans: vec![],
+        };
+        assert_eq!(
+            report.to_string(),
+            "map check: 98.7 % of beams agree; no stretch disagrees"
+        );
+        report.stretches = vec![stretch(10, 3229.0), stretch(90, 3300.0)];
+        assert_eq!(
+            report.to_string(),
+            "map check: 98.7 % of beams agree; 2 stretches disagree (t 2229–2259 s near \
+             (-17, 16) m; t 2300–2330 s near (-17, 16) m)"
+        );
+        assert_eq!(report.stretch_ranges(), vec![10..41, 90..121]);
+    }
+}

@@ -309,17 +309,22 @@ mod tests {
         assert_eq!(img.get_pixel(0, 0).0, FREE_RGB);
     }
 
+    /// A four-pose trajectory across [`map`].
+    fn four_poses() -> [Pose2; 4] {
+        [
+            Pose2::new(-0.5, -1.5, 0.0),
+            Pose2::new(1.6, -1.2, 0.3),
+            Pose2::new(1.7, 0.9, 1.0),
+            Pose2::new(3.2, 0.7, 2.0),
+        ]
+    }
+
     #[test]
     fn marked_stretches_are_drawn_in_the_disagreement_colour() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("map.png");
         let m = map();
-        let traj = [
-            Pose2::new(-0.5, -1.5, 0.0),
-            Pose2::new(1.6, -1.2, 0.3),
-            Pose2::new(1.7, 0.9, 1.0),
-            Pose2::new(3.2, 0.7, 2.0),
-        ];
+        let traj = four_poses();
         save_preview_marked(&m, &traj, &[1..3, 7..9], &path, 4).unwrap();
         let img = load(&path);
         // Segment 1-2 is marked, segment 0-1 is not; a range past the end is ignored.
@@ -334,12 +339,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("map.png");
         let m = map();
-        let traj = [
-            Pose2::new(-0.5, -1.5, 0.0),
-            Pose2::new(1.6, -1.2, 0.3),
-            Pose2::new(1.7, 0.9, 1.0),
-            Pose2::new(3.2, 0.7, 2.0),
-        ];
+        let traj = four_poses();
         save_preview(&m, &traj, &path, 1).unwrap();
         let img = load(&path);
         for p in &traj[1..3] {
