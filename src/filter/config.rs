@@ -55,6 +55,8 @@ pub struct MapperConfig {
     pub wide: WideSearchConfig,
     /// Settings of the Gaussian proposal.
     pub gaussian: GaussianConfig,
+    /// The consistency check of every scan against the final map.
+    pub check: crate::check::CheckConfig,
 }
 
 /// Refinement of the final trajectory: every scan (processed or not) is matched against
@@ -99,6 +101,7 @@ impl Default for MapperConfig {
             wide: WideSearchConfig::default(),
             proposal: ProposalKind::Gmapping,
             gaussian: GaussianConfig::default(),
+            check: crate::check::CheckConfig::default(),
         }
     }
 }
@@ -144,6 +147,9 @@ impl MapperConfig {
                 self.refine.passes
             ));
         }
+        self.check
+            .validate()
+            .map_err(|m| ConfigError(format!("check.{m}")))?;
         self.motion.validate().map_err(ConfigError)?;
         self.gaussian
             .validate()
