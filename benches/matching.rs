@@ -15,6 +15,10 @@
 //! - `hill_climb`: from the true pose moved 5 cm in x and 2° in heading. Throughput: beam
 //!   evaluations (hit beams × score evaluations of the climb); matches/s is 1 / time.
 //! - `scan_score`: one evaluation at the true pose. Throughput: hit beams.
+//! - `branch_and_bound_1m_10deg`: the same scan against the map's likelihood field as a
+//!   score patch (7 precomputed levels), from the true pose moved 0.6 m and 6°, over a
+//!   ±1 m × ±10° window (a loop-closure search). `precompute_grids_7` builds the 7 levels
+//!   for that patch. Throughput: hit beams.
 
 mod common;
 
@@ -22,7 +26,8 @@ use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughpu
 use gridslam::geometry::Pose2;
 use gridslam::grid::InsertScratch;
 use gridslam::matching::{
-    hill_climb, scan_score, FieldConfig, LikelihoodField, MatcherConfig, PreparedScan,
+    branch_and_bound, hill_climb, scan_score, FieldConfig, LikelihoodField, MatcherConfig,
+    PrecomputedGrids, PreparedScan, SearchWindow,
 };
 use std::hint::black_box;
 
@@ -116,9 +121,62 @@ fn matcher_benches(c: &mut Criterion) {
     group.finish();
 }
 
+fn branch_and_bound_benches(c: &mut Criterion) {
+    let log = common::office_log();
+    let map = common::office_map(&log);
+    let field = LikelihoodField::from_grid(&map, &FieldConfig::default());
+    let (lo, hi) = map.known_bounds().expect("the bench map is not empty");
+    let patch = field.score_patch(lo, hi);
+    let grids = PrecomputedGrids::new(&patch, 7);
+    let k = common::pick_scan(&log);
+    let hits = PreparedScan::new(&log.scans[k], common::BENCH_USABLE_RANGE_M, 0).hits;
+    let truth = log.truth[k].1;
+    let start = Pose2::new(
+        truth.x + 0.6,
+        truth.y - 0.3,
+        truth.theta + 6f64.to_radians(),
+    );
+    let window = SearchWindow {
+        linear_m: 1.0,
+        angular_rad: 10f64.to_radians(),
+    };
+    let m =
+        branch_and_bound(&grids, &hits, start, &window, 0.3).expect("the truth is in the window");
+    let err = truth.between(m.pose);
+    eprintln!(
+        "branch-and-bound fixture: {}x{} patch, {} KiB of grids, {} hit beams; found the truth \
+         within {:.1} mm / {:.2}° (score {:.3}) visiting {} nodes",
+        patch.width,
+        patch.height,
+        grids.bytes() / 1024,
+        hits.len(),
+        1000.0 * err.translation_norm(),
+        err.theta.to_degrees().abs(),
+        m.score,
+        m.nodes_visited
+    );
+    let mut group = c.benchmark_group("matching");
+    group.throughput(Throughput::Elements(hits.len() as u64));
+    group.bench_function("branch_and_bound_1m_10deg", |b| {
+        b.iter(|| {
+            branch_and_bound(
+                black_box(&grids),
+                black_box(&hits),
+                black_box(start),
+                &window,
+                0.3,
+            )
+        })
+    });
+    group.bench_function("precompute_grids_7", |b| {
+        b.iter(|| PrecomputedGrids::new(black_box(&patch), 7))
+    });
+    group.finish();
+}
+
 criterion_group! {
     name = benches;
     config = common::criterion();
-    targets = field_benches, matcher_benches
+    targets = field_benches, matcher_benches, branch_and_bound_benches
 }
 criterion_main!(benches);

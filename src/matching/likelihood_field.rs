@@ -8,6 +8,7 @@
 //! occupied, across tile borders. It is stored in tiles behind `Arc` like the grid, so a
 //! resampled particle shares its parent's field.
 
+use super::branch_and_bound::ScorePatch;
 use crate::grid::{
     CellIndex, GridGeometry, TileIndex, TileTable, TiledGrid, TILE_CELLS, TILE_SIZE,
 };
@@ -313,6 +314,29 @@ impl LikelihoodField {
         self.tiles
             .get(c.tile())
             .map_or(0.0, |t| t.0[c.offset_in_tile()] as f32 / FIELD_SCALE)
+    }
+
+    /// The field over the cells `lo..=hi` (inclusive corners) as a dense [`ScorePatch`] for
+    /// [`branch_and_bound`](super::branch_and_bound): cell (0, 0) of the patch is `lo`. An
+    /// empty range (`hi` below `lo` on either axis) gives an empty patch.
+    pub fn score_patch(&self, lo: CellIndex, hi: CellIndex) -> ScorePatch {
+        let width = (hi.x as i64 - lo.x as i64 + 1).max(0) as usize;
+        let height = (hi.y as i64 - lo.y as i64 + 1).max(0) as usize;
+        let mut values = Vec::with_capacity(width * height);
+        for row in 0..height as i32 {
+            for col in 0..width as i32 {
+                values.push(self.value(CellIndex::new(lo.x + col, lo.y + row)));
+            }
+        }
+        let origin = self.geometry.cell_center(lo);
+        ScorePatch {
+            origin_x_m: origin.x,
+            origin_y_m: origin.y,
+            resolution_m: self.geometry.resolution_m(),
+            width,
+            height,
+            values,
+        }
     }
 
     /// The field at a point given in cell units (`x / resolution`), bilinearly
