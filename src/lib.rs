@@ -34,6 +34,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod backend;
 pub mod eval;
 pub mod export;
 pub mod filter;

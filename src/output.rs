@@ -2,8 +2,8 @@
 //! atomically at the end (temp file + rename, see [`crate::export::atomic`]).
 
 use crate::export::{
-    save_map, save_preview, write_bytes_atomically, write_tum, ExportError, OccupancyImage,
-    StampedPose,
+    save_map, save_preview_with_links, write_bytes_atomically, write_tum, ExportError,
+    OccupancyImage, PreviewLink, StampedPose,
 };
 use crate::geometry::Pose2;
 use std::path::{Path, PathBuf};
@@ -88,13 +88,23 @@ impl OutputDir {
     /// Writes `map.pgm` + `map.yaml` (map_server) and the preview `map.png` with the
     /// trajectory drawn on it.
     pub fn write_map(&self, map: &OccupancyImage, trajectory: &[Pose2]) -> Result<(), OutputError> {
+        self.write_map_with_links(map, trajectory, &[])
+    }
+
+    /// [`OutputDir::write_map`] with `links` (loop closures) drawn on the preview.
+    pub fn write_map_with_links(
+        &self,
+        map: &OccupancyImage,
+        trajectory: &[Pose2],
+        links: &[PreviewLink],
+    ) -> Result<(), OutputError> {
         save_map(map, &self.file("map.pgm"), &self.file("map.yaml"))?;
         let scale = if map.width.max(map.height) < 800 {
             2
         } else {
             1
         };
-        save_preview(map, trajectory, &self.file("map.png"), scale)?;
+        save_preview_with_links(map, trajectory, links, &self.file("map.png"), scale)?;
         Ok(())
     }
 

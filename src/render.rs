@@ -58,12 +58,28 @@ pub fn render_map(
             poses: poses.len(),
         });
     }
+    render_scans(
+        scans
+            .iter()
+            .zip(poses)
+            .enumerate()
+            .map(|(i, (s, &p))| (i, s, p)),
+        cfg,
+    )
+}
+
+/// Inserts each `(scan index, scan, pose)` into a fresh grid (the index names the scan in
+/// errors): [`render_map`] for any subset of a log's scans.
+pub fn render_scans<'a>(
+    scans: impl Iterator<Item = (usize, &'a Scan, Pose2)>,
+    cfg: &RenderConfig,
+) -> Result<TiledGrid, RenderError> {
     let geometry =
         GridGeometry::new(cfg.resolution_m).ok_or(RenderError::Resolution(cfg.resolution_m))?;
     let mut grid = TiledGrid::new(geometry, &cfg.sensor, cfg.limits);
     let mut scratch = InsertScratch::default();
     let mut beams = Vec::new();
-    for (index, (scan, &pose)) in scans.iter().zip(poses).enumerate() {
+    for (index, scan, pose) in scans {
         let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
         let origin = prepared.world_beams(pose, &mut beams);
         grid.insert_scan(origin, &beams, &mut scratch)

@@ -1,6 +1,7 @@
 //! The whole mapping job on a sequence of scans: run the particle filter, give every scan
 //! a pose, refine the poses against the final map, and render the final map.
 
+use crate::backend::{close_loops, BackendError, BackendOutput, SensorSettings};
 use crate::export::StampedPose;
 use crate::filter::{Mapper, MapperConfig, MapperError, StepStats};
 use crate::geometry::Pose2;
@@ -21,6 +22,9 @@ pub enum SlamError {
     /// Rendering failed.
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// The back end failed.
+    #[error(transparent)]
+    Backend(#[from] BackendError),
     /// No scans were given.
     #[error("no scans to map")]
     NoScans,
@@ -36,6 +40,9 @@ pub struct SlamOutput {
     pub poses: Vec<Pose2>,
     /// Poses of the best particle at the processed scans: `(scan index, pose)`.
     pub processed: Vec<(usize, Pose2)>,
+    /// What the back end did (`None` when it is off); its optimised processed poses are
+    /// what the refinement started from.
+    pub backend: Option<BackendOutput>,
     /// Per processed scan statistics.
     pub stats: Vec<StepStats>,
     /// The final map rendered from `poses` at the map resolution.
@@ -76,6 +83,9 @@ impl SlamOutput {
 pub struct Timings {
     /// The particle filter over all scans.
     pub filter_s: f64,
+    /// The back end (submaps, loop closures, optimisation, and the render of the
+    /// optimised map the refinement matches against).
+    pub backend_s: f64,
     /// Refinement of every scan's pose.
     pub refine_s: f64,
     /// Rendering the final map.
@@ -165,15 +175,37 @@ pub fn map_scans_cancellable(
     let processed = best.trajectory.to_vec();
     let mut poses = poses_from_odometry(scans, &processed);
     timings.filter_s = t0.elapsed().as_secs_f64();
-    let t1 = Instant::now();
     let render_cfg = |resolution_m| RenderConfig {
         resolution_m,
         max_usable_range_m: cfg.max_usable_range_m,
         sensor: cfg.sensor,
         limits: cfg.limits,
     };
+    // Back end: optimise the processed poses over loop closures; the skipped scans follow
+    // their processed neighbours, and the refinement matches against the optimised map.
+    let t_backend = Instant::now();
+    let mut grid = best.grid;
+    let backend = if cfg.backend.enabled {
+        let settings = SensorSettings {
+            max_usable_range_m: cfg.max_usable_range_m,
+            sensor: cfg.sensor,
+            limits: cfg.limits,
+            matcher: cfg.matcher,
+        };
+        let out = close_loops(scans, &processed, &cfg.backend, &settings)?;
+        if out.changed {
+            poses = poses_from_odometry(scans, &out.processed);
+            if cfg.refine.enabled {
+                grid = render_map(scans, &poses, &render_cfg(cfg.resolution_m))?;
+            }
+        }
+        Some(out)
+    } else {
+        None
+    };
+    timings.backend_s = t_backend.elapsed().as_secs_f64();
+    let t1 = Instant::now();
     if cfg.refine.enabled {
-        let mut grid = best.grid;
         for pass in 0..cfg.refine.passes.max(1) {
             if cancel.load(Ordering::Relaxed) {
                 return Err(SlamError::Cancelled(scans.len()));
@@ -192,6 +224,7 @@ pub fn map_scans_cancellable(
         timings,
         poses,
         processed,
+        backend,
         stats,
         map,
         odometry_glitches,

@@ -3,6 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
+use gridslam::backend::{BackendConfig, RobustLoss};
 use gridslam::filter::MapperConfig;
 use std::path::PathBuf;
 
@@ -69,6 +70,186 @@ pub struct FilterFlags {
     /// Largest memory of all particles' maps together, MiB (default 8192).
     #[arg(long, value_name = "MIB")]
     pub max_map_memory: Option<f64>,
+    #[command(flatten)]
+    pub backend: BackendFlags,
+}
+
+/// The back end's parameters as flags (`[backend]` in the config file).
+#[derive(Debug, Args, Default)]
+pub struct BackendFlags {
+    /// Skip the back end (no loop closure, no pose-graph optimisation): the filter alone.
+    #[arg(long)]
+    pub no_loop_closure: bool,
+    /// Path length of one submap, metres (default 15).
+    #[arg(long, value_name = "M")]
+    pub submap_length: Option<f64>,
+    /// Cell size of the submaps searched for closures, metres (default 0.05).
+    #[arg(long, value_name = "M")]
+    pub closure_resolution: Option<f64>,
+    /// Sigma of the submaps' likelihood fields, metres (default 0.05).
+    #[arg(long, value_name = "M")]
+    pub closure_field_sigma: Option<f64>,
+    /// Levels of precomputed grids of the branch and bound (default 7).
+    #[arg(long, value_name = "N")]
+    pub bnb_depth: Option<usize>,
+    /// A submap is tried only this much path after it, metres (default 30).
+    #[arg(long, value_name = "M")]
+    pub min_loop_path: Option<f64>,
+    /// Search closures for every N-th processed scan (default 2).
+    #[arg(long, value_name = "N")]
+    pub closure_stride: Option<usize>,
+    /// Submaps tried per scan, nearest first (default 3).
+    #[arg(long, value_name = "N")]
+    pub closure_candidates: Option<usize>,
+    /// Try submaps within this distance plus the window, metres (default 3).
+    #[arg(long, value_name = "M")]
+    pub closure_max_distance: Option<f64>,
+    /// Closure search half-width in x and y at zero path, metres (default 0.5).
+    #[arg(long, value_name = "M")]
+    pub closure_window: Option<f64>,
+    /// Growth of the half-width per metre driven since the submap (default 0.02).
+    #[arg(long, value_name = "M_PER_M")]
+    pub closure_window_per_m: Option<f64>,
+    /// Largest closure search half-width, metres (default 5).
+    #[arg(long, value_name = "M")]
+    pub closure_window_max: Option<f64>,
+    /// Closure heading half-width at zero path, radians (default 0.1).
+    #[arg(long, value_name = "RAD")]
+    pub closure_angular_window: Option<f64>,
+    /// Growth of the heading half-width per metre (default 0.002).
+    #[arg(long, value_name = "RAD_PER_M")]
+    pub closure_angular_window_per_m: Option<f64>,
+    /// Largest closure heading half-width, radians (default 0.5).
+    #[arg(long, value_name = "RAD")]
+    pub closure_angular_window_max: Option<f64>,
+    /// Accept a closure from this branch-and-bound score on, in [0, 1] (default 0.55).
+    #[arg(long, value_name = "SCORE")]
+    pub closure_min_score: Option<f64>,
+    /// Use every (N+1)-th beam in the closure search (default 1).
+    #[arg(long, value_name = "N")]
+    pub closure_beam_skip: Option<usize>,
+    /// Std. dev. of consecutive pose-graph edges, metres (default 0.05).
+    #[arg(long, value_name = "M")]
+    pub sequential_sigma: Option<f64>,
+    /// ... in heading, radians (default 0.01).
+    #[arg(long, value_name = "RAD")]
+    pub sequential_sigma_angle: Option<f64>,
+    /// Std. dev. of loop-closure edges, metres (default 0.05).
+    #[arg(long, value_name = "M")]
+    pub closure_sigma: Option<f64>,
+    /// ... in heading, radians (default 0.02).
+    #[arg(long, value_name = "RAD")]
+    pub closure_sigma_angle: Option<f64>,
+    /// Robust loss on closures: huber or cauchy (default cauchy).
+    #[arg(long, value_name = "LOSS")]
+    pub closure_loss: Option<LossArg>,
+    /// Scale of the robust loss, standard deviations (default 1).
+    #[arg(long, value_name = "SIGMAS")]
+    pub closure_loss_scale: Option<f64>,
+    /// Reject closures still this many std. devs. off after optimising (default 3).
+    #[arg(long, value_name = "SIGMAS")]
+    pub closure_outlier: Option<f64>,
+    /// Largest Levenberg-Marquardt iterations per solve (default 30).
+    #[arg(long, value_name = "N")]
+    pub solver_iterations: Option<u32>,
+}
+
+/// The robust loss as a flag value.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum LossArg {
+    /// Huber: linear growth past the scale.
+    Huber,
+    /// Cauchy: the pull fades as the error grows.
+    Cauchy,
+}
+
+impl From<LossArg> for RobustLoss {
+    fn from(a: LossArg) -> Self {
+        match a {
+            LossArg::Huber => RobustLoss::Huber,
+            LossArg::Cauchy => RobustLoss::Cauchy,
+        }
+    }
+}
+
+impl BackendFlags {
+    fn apply(&self, b: &mut BackendConfig) {
+        if self.no_loop_closure {
+            b.enabled = false;
+        }
+        if let Some(v) = self.submap_length {
+            b.submap_length_m = v;
+        }
+        if let Some(v) = self.closure_resolution {
+            b.resolution_m = v;
+        }
+        if let Some(v) = self.closure_field_sigma {
+            b.field_sigma_m = v;
+        }
+        if let Some(v) = self.bnb_depth {
+            b.bnb_depth = v;
+        }
+        if let Some(v) = self.min_loop_path {
+            b.min_loop_path_m = v;
+        }
+        if let Some(v) = self.closure_stride {
+            b.node_stride = v;
+        }
+        if let Some(v) = self.closure_candidates {
+            b.max_candidates_per_node = v;
+        }
+        if let Some(v) = self.closure_max_distance {
+            b.max_distance_m = v;
+        }
+        if let Some(v) = self.closure_window {
+            b.window_linear_m = v;
+        }
+        if let Some(v) = self.closure_window_per_m {
+            b.window_linear_per_m = v;
+        }
+        if let Some(v) = self.closure_window_max {
+            b.window_linear_max_m = v;
+        }
+        if let Some(v) = self.closure_angular_window {
+            b.window_angular_rad = v;
+        }
+        if let Some(v) = self.closure_angular_window_per_m {
+            b.window_angular_per_m = v;
+        }
+        if let Some(v) = self.closure_angular_window_max {
+            b.window_angular_max_rad = v;
+        }
+        if let Some(v) = self.closure_min_score {
+            b.min_score = v;
+        }
+        if let Some(v) = self.closure_beam_skip {
+            b.beam_skip = v;
+        }
+        if let Some(v) = self.sequential_sigma {
+            b.sequential_sigma_m = v;
+        }
+        if let Some(v) = self.sequential_sigma_angle {
+            b.sequential_sigma_rad = v;
+        }
+        if let Some(v) = self.closure_sigma {
+            b.closure_sigma_m = v;
+        }
+        if let Some(v) = self.closure_sigma_angle {
+            b.closure_sigma_rad = v;
+        }
+        if let Some(v) = self.closure_loss {
+            b.loss = v.into();
+        }
+        if let Some(v) = self.closure_loss_scale {
+            b.loss_scale = v;
+        }
+        if let Some(v) = self.closure_outlier {
+            b.outlier_sigmas = v;
+        }
+        if let Some(v) = self.solver_iterations {
+            b.max_iterations = v;
+        }
+    }
 }
 
 /// Particle count and seed of one run (a sweep sets them per run instead).
@@ -103,6 +284,36 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("field.sigma_m", "--field-sigma"),
     ("limits.max_extent_m", "--max-extent"),
     ("limits.max_map_memory_mib", "--max-map-memory"),
+    ("backend.submap_length_m", "--submap-length"),
+    ("backend.resolution_m", "--closure-resolution"),
+    ("backend.field_sigma_m", "--closure-field-sigma"),
+    ("backend.bnb_depth", "--bnb-depth"),
+    ("backend.min_loop_path_m", "--min-loop-path"),
+    ("backend.node_stride", "--closure-stride"),
+    ("backend.max_candidates_per_node", "--closure-candidates"),
+    ("backend.max_distance_m", "--closure-max-distance"),
+    ("backend.window_linear_m", "--closure-window"),
+    ("backend.window_linear_per_m", "--closure-window-per-m"),
+    ("backend.window_linear_max_m", "--closure-window-max"),
+    ("backend.window_angular_rad", "--closure-angular-window"),
+    (
+        "backend.window_angular_per_m",
+        "--closure-angular-window-per-m",
+    ),
+    (
+        "backend.window_angular_max_rad",
+        "--closure-angular-window-max",
+    ),
+    ("backend.min_score", "--closure-min-score"),
+    ("backend.beam_skip", "--closure-beam-skip"),
+    ("backend.sequential_sigma_m", "--sequential-sigma"),
+    ("backend.sequential_sigma_rad", "--sequential-sigma-angle"),
+    ("backend.closure_sigma_m", "--closure-sigma"),
+    ("backend.closure_sigma_rad", "--closure-sigma-angle"),
+    ("backend.loss", "--closure-loss"),
+    ("backend.loss_scale", "--closure-loss-scale"),
+    ("backend.outlier_sigmas", "--closure-outlier"),
+    ("backend.max_iterations", "--solver-iterations"),
 ];
 
 impl FilterFlags {
@@ -153,6 +364,7 @@ impl FilterFlags {
         if self.no_refine {
             cfg.refine.enabled = false;
         }
+        self.backend.apply(&mut cfg.backend);
         if let Err(e) = cfg.validate() {
             let msg = e.0;
             let hint = FLAG_OF_KEY

@@ -6,6 +6,8 @@ use super::memory::resident_bytes;
 use super::progress::progress_bar;
 use anyhow::Result;
 use clap::Args;
+use gridslam::backend::BackendStats;
+use gridslam::export::{PreviewLink, CLOSURE_RGB, REJECTED_CLOSURE_RGB};
 use gridslam::filter::{MapperConfig, StepStats};
 use gridslam::log::{LogStats, NoReturnMarker};
 use gridslam::output::OutputDir;
@@ -34,6 +36,10 @@ pub struct MapArgs {
     /// No progress bar.
     #[arg(long, short = 'q')]
     pub quiet: bool,
+    /// Draw the loop closures on map.png: accepted orange, rejected by the robust kernel
+    /// magenta, between the final poses of the two scans.
+    #[arg(long)]
+    pub draw_closures: bool,
     #[command(flatten)]
     pub input: InputFlags,
     #[command(flatten)]
@@ -62,6 +68,8 @@ struct RunStats<'a> {
     seed: u64,
     threads: usize,
     refined: bool,
+    loop_closure: bool,
+    backend: Option<&'a BackendStats>,
     no_return_marker_m: Option<f64>,
     timings: Timings,
     read_s: f64,
@@ -72,6 +80,29 @@ struct RunStats<'a> {
     memory_samples: Vec<MemorySample>,
     log_stats: &'a LogStats,
     steps: &'a [StepStats],
+}
+
+/// The closures the back end found, as segments between the final poses of their scans.
+fn closure_links(output: &gridslam::slam::SlamOutput) -> Vec<PreviewLink> {
+    let Some(b) = &output.backend else {
+        return Vec::new();
+    };
+    b.stats
+        .closures
+        .iter()
+        .filter_map(|c| {
+            let (from, to) = (output.poses.get(c.anchor_scan)?, output.poses.get(c.scan)?);
+            Some(PreviewLink {
+                from: from.translation(),
+                to: to.translation(),
+                rgb: if c.kept {
+                    CLOSURE_RGB
+                } else {
+                    REJECTED_CLOSURE_RGB
+                },
+            })
+        })
+        .collect()
 }
 
 pub fn run(args: &MapArgs) -> Result<()> {
@@ -128,7 +159,12 @@ pub fn run(args: &MapArgs) -> Result<()> {
     let stamped = output.stamped_poses(&log.scans);
     let image = output.map.to_image(10);
     out.write_trajectory(&stamped)?;
-    out.write_map(&image, &output.poses)?;
+    let links = if args.draw_closures {
+        closure_links(&output)
+    } else {
+        Vec::new()
+    };
+    out.write_map_with_links(&image, &output.poses, &links)?;
     out.write_toml("config.toml", &cfg)?;
     let write_s = t_write.elapsed().as_secs_f64();
     let stats = RunStats {
@@ -142,6 +178,8 @@ pub fn run(args: &MapArgs) -> Result<()> {
         seed: cfg.seed,
         threads: rayon::current_num_threads(),
         refined: cfg.refine.enabled,
+        loop_closure: cfg.backend.enabled,
+        backend: output.backend.as_ref().map(|b| &b.stats),
         no_return_marker_m: log.marker.map(|m| m.range_m),
         timings: output.timings,
         read_s,
@@ -154,6 +192,21 @@ pub fn run(args: &MapArgs) -> Result<()> {
         steps: &output.stats,
     };
     out.write_json("stats.json", &stats)?;
+    if let (false, Some(b)) = (args.quiet, &output.backend) {
+        let s = &b.stats;
+        eprintln!(
+            "back end: {} submaps, {} closures tried, {} found, {} accepted, {} rejected by \
+             the robust kernel, cost {:.1} -> {:.1}, {:.2} s",
+            s.submaps,
+            s.closures_considered,
+            s.closures_found,
+            s.closures_accepted,
+            s.rejected_by_kernel,
+            s.cost_before,
+            s.cost_after,
+            s.total_s
+        );
+    }
     if !args.quiet {
         eprintln!(
             "mapped {} scans ({} processed, {} resampling steps) in {:.2} s -> {}",

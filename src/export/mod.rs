@@ -11,5 +11,7 @@ pub use atomic::{write_atomically, write_bytes_atomically};
 pub use error::ExportError;
 pub use map_image::{CellState, OccupancyImage};
 pub use map_server::{load_map, save_map, MapMode, MapYaml};
-pub use preview::save_preview;
+pub use preview::{
+    save_preview, save_preview_with_links, PreviewLink, CLOSURE_RGB, REJECTED_CLOSURE_RGB,
+};
 pub use trajectory::{format_tum, read_tum, write_tum, StampedPose};

@@ -7,7 +7,7 @@
 use super::atomic::write_bytes_atomically;
 use super::error::ExportError;
 use super::{CellState, OccupancyImage};
-use crate::geometry::Pose2;
+use crate::geometry::{Point2, Pose2};
 use image::ImageEncoder;
 use std::path::Path;
 
@@ -23,6 +23,22 @@ pub const TRAJECTORY_RGB: [u8; 3] = [20, 90, 255];
 pub const START_RGB: [u8; 3] = [0, 190, 0];
 /// Colour of the end marker.
 pub const END_RGB: [u8; 3] = [230, 0, 0];
+/// Colour of an accepted loop closure (`--draw-closures`).
+pub const CLOSURE_RGB: [u8; 3] = [255, 140, 0];
+/// Colour of a loop closure the back end rejected.
+pub const REJECTED_CLOSURE_RGB: [u8; 3] = [200, 0, 200];
+
+/// A straight segment drawn over the map (a loop closure between two poses).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreviewLink {
+    /// One end, map frame.
+    pub from: Point2,
+    /// The other end.
+    pub to: Point2,
+    /// Its colour.
+    pub rgb: [u8; 3],
+}
+
 /// The largest preview written, in pixels (3 bytes each in memory).
 pub const MAX_PREVIEW_PIXELS: usize = 200_000_000;
 
@@ -38,7 +54,18 @@ pub fn save_preview(
     path: &Path,
     scale: u32,
 ) -> Result<(), ExportError> {
-    let canvas = render(image, trajectory, scale, path)?;
+    save_preview_with_links(image, trajectory, &[], path, scale)
+}
+
+/// [`save_preview`] with `links` drawn over the trajectory.
+pub fn save_preview_with_links(
+    image: &OccupancyImage,
+    trajectory: &[Pose2],
+    links: &[PreviewLink],
+    path: &Path,
+    scale: u32,
+) -> Result<(), ExportError> {
+    let canvas = render(image, trajectory, links, scale, path)?;
     let mut png = Vec::new();
     image::codecs::png::PngEncoder::new(&mut png)
         .write_image(
@@ -103,6 +130,7 @@ impl Canvas {
 fn render(
     image: &OccupancyImage,
     trajectory: &[Pose2],
+    links: &[PreviewLink],
     scale: u32,
     path: &Path,
 ) -> Result<Canvas, ExportError> {
@@ -194,6 +222,17 @@ fn render(
         };
         if let Some((a, b)) = clip(a, b, w_f, h_f) {
             canvas.line(pixel(a), pixel(b), TRAJECTORY_RGB);
+        }
+    }
+    for link in links {
+        let (Some(a), Some(b)) = (
+            to_canvas(&Pose2::new(link.from.x, link.from.y, 0.0)),
+            to_canvas(&Pose2::new(link.to.x, link.to.y, 0.0)),
+        ) else {
+            continue;
+        };
+        if let Some((a, b)) = clip(a, b, w_f, h_f) {
+            canvas.line(pixel(a), pixel(b), link.rgb);
         }
     }
     let half = i64::from(scale.max(2));

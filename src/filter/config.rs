@@ -3,6 +3,7 @@
 //! GMapping has the parameter).
 
 use super::motion_model::MotionModelConfig;
+use crate::backend::BackendConfig;
 use crate::grid::{LogOddsConfig, MapLimits};
 use crate::matching::{FieldConfig, MatcherConfig};
 use serde::{Deserialize, Serialize};
@@ -46,6 +47,9 @@ pub struct MapperConfig {
     pub limits: MapLimits,
     /// Refinement of every scan's pose against the final map.
     pub refine: RefineConfig,
+    /// The back end between the filter and the refinement: submaps, loop closures and
+    /// pose-graph optimisation.
+    pub backend: BackendConfig,
 }
 
 /// Refinement of the final trajectory: every scan (processed or not) is matched against
@@ -87,6 +91,7 @@ impl Default for MapperConfig {
             sensor: LogOddsConfig::default(),
             limits: MapLimits::default(),
             refine: RefineConfig::default(),
+            backend: BackendConfig::default(),
         }
     }
 }
@@ -142,6 +147,7 @@ impl MapperConfig {
         self.sensor
             .validate()
             .map_err(|m| ConfigError(format!("sensor.{m}")))?;
+        self.backend.validate().map_err(ConfigError)?;
         Ok(())
     }
 }

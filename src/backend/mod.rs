@@ -1,0 +1,215 @@
+//! The back end behind the particle filter: submaps along the best particle's trajectory,
+//! loop closures found by branch and bound against older submaps, and a sparse pose-graph
+//! optimisation with a robust loss on the closures (Hess, Kohler, Rapp, Andor, "Real-time
+//! loop closure in 2D LIDAR SLAM", ICRA 2016). The filter gives each processed scan a good
+//! pose and keeps the right hypothesis locally; the back end fixes what drifted over long
+//! loops.
+//!
+//! [`close_loops`] reads like the method: cut submaps, pick candidate pairs, match them,
+//! build the graph, solve, reject closures the solution disagrees with, solve again.
+
+mod closures;
+mod config;
+mod pose_graph;
+mod solver;
+mod submaps;
+
+pub use closures::{find_candidates, match_candidates, Candidate, ClosureMatch, SensorSettings};
+pub use config::BackendConfig;
+pub use pose_graph::{diagonal_information, edge_chi2, edge_error, Edge, EdgeKind, PoseGraph};
+pub use solver::{
+    optimize, solve_rejecting_outliers, total_cost, RobustLoss, RobustSolution, SolveReport,
+    SolverConfig, SolverError,
+};
+pub use submaps::{render_submap, split_into_submaps, Submap, SubmapGrids};
+
+use crate::geometry::Pose2;
+use crate::log::Scan;
+use crate::render::RenderError;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Errors of the back end.
+#[derive(Debug, thiserror::Error)]
+pub enum BackendError {
+    /// Rendering a submap failed.
+    #[error("rendering a submap: {0}")]
+    Render(#[from] RenderError),
+    /// The solver refused the graph.
+    #[error("optimising the pose graph: {0}")]
+    Solver(#[from] SolverError),
+}
+
+/// One closure the search found (score at least `min_score`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ClosureRecord {
+    /// Scan index of the matched scan.
+    pub scan: usize,
+    /// Scan index of the submap's anchor node (the other end of the edge).
+    pub anchor_scan: usize,
+    /// Branch-and-bound score, in [0, 1].
+    pub score: f64,
+    /// Error of the closure at the filter's poses, standard deviations (`√χ²`).
+    pub sigmas_before: f64,
+    /// Error at the optimised poses of the graph it ended in, standard deviations.
+    pub sigmas_after: f64,
+    /// Whether it stayed in the graph (false: rejected after optimising, its error stayed
+    /// above `outlier_sigmas`).
+    pub kept: bool,
+    /// Matched pose of the scan (map frame of the filter's trajectory), for drawing.
+    #[serde(skip)]
+    pub matched_pose: Pose2,
+}
+
+/// What the back end did, for stats.json.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct BackendStats {
+    /// Processed poses in the graph.
+    pub nodes: usize,
+    /// Submaps cut from the trajectory.
+    pub submaps: usize,
+    /// (scan, submap) pairs tried.
+    pub closures_considered: usize,
+    /// Pairs whose search reached the score threshold.
+    pub closures_found: usize,
+    /// Pairs whose search found nothing reaching the threshold.
+    pub rejected_by_score: usize,
+    /// Closures rejected after optimising (error above `outlier_sigmas`), the robust
+    /// loss having kept them from bending the trajectory.
+    pub rejected_by_kernel: usize,
+    /// Closures kept in the final graph.
+    pub closures_accepted: usize,
+    /// Every closure found.
+    pub closures: Vec<ClosureRecord>,
+    /// Robust cost of the final graph at the filter's poses.
+    pub cost_before: f64,
+    /// ... and at the optimised poses.
+    pub cost_after: f64,
+    /// Levenberg–Marquardt iterations over all solves.
+    pub solver_iterations: u32,
+    /// Wall time of the candidate search and matching (submaps included), seconds.
+    pub search_s: f64,
+    /// Wall time of the optimisation, seconds.
+    pub solve_s: f64,
+    /// Wall time of the whole back end, seconds.
+    pub total_s: f64,
+}
+
+/// The back end's result.
+#[derive(Debug, Clone)]
+pub struct BackendOutput {
+    /// The processed poses after optimisation, `(scan index, pose)` as given.
+    pub processed: Vec<(usize, Pose2)>,
+    /// Whether any pose changed (some closure was kept).
+    pub changed: bool,
+    /// What happened.
+    pub stats: BackendStats,
+}
+
+fn sigmas(edge: &Edge, nodes: &[Pose2]) -> f64 {
+    edge_chi2(edge, nodes).max(0.0).sqrt()
+}
+
+/// Runs the back end on the filter's processed poses `processed` (`(scan index, pose)`,
+/// in scan order) of `scans`.
+pub fn close_loops(
+    scans: &[Scan],
+    processed: &[(usize, Pose2)],
+    cfg: &BackendConfig,
+    settings: &SensorSettings,
+) -> Result<BackendOutput, BackendError> {
+    let t0 = Instant::now();
+    let mut stats = BackendStats {
+        nodes: processed.len(),
+        ..Default::default()
+    };
+    let poses: Vec<Pose2> = processed.iter().map(|&(_, p)| p).collect();
+    let mut path_m = Vec::with_capacity(poses.len());
+    let mut driven = 0.0;
+    for (k, p) in poses.iter().enumerate() {
+        if k > 0 {
+            driven += poses[k - 1].between(*p).translation_norm();
+        }
+        path_m.push(driven);
+    }
+
+    // 1. Submaps and the pairs to try; 2. match them.
+    let submaps = split_into_submaps(&path_m, cfg);
+    stats.submaps = submaps.len();
+    let candidates = find_candidates(processed, &path_m, &submaps, cfg);
+    stats.closures_considered = candidates.len();
+    let found: Vec<ClosureMatch> =
+        match_candidates(scans, processed, &submaps, &candidates, cfg, settings)?
+            .into_iter()
+            .flatten()
+            .collect();
+    stats.closures_found = found.len();
+    stats.rejected_by_score = candidates.len() - found.len();
+    stats.search_s = t0.elapsed().as_secs_f64();
+
+    // 3. The graph: the filter's chain plus every closure found.
+    let t1 = Instant::now();
+    let chain = PoseGraph::chain(
+        &poses,
+        diagonal_information(cfg.sequential_sigma_m, cfg.sequential_sigma_rad),
+    );
+    let closure_info = diagonal_information(cfg.closure_sigma_m, cfg.closure_sigma_rad);
+    let closure_edges: Vec<Edge> = found
+        .iter()
+        .map(|m| {
+            let anchor = submaps[m.candidate.submap].anchor;
+            Edge {
+                from: anchor,
+                to: m.candidate.node,
+                measurement: poses[anchor].between(m.pose),
+                information: closure_info,
+                kind: EdgeKind::Closure,
+            }
+        })
+        .collect();
+    let solver_cfg = SolverConfig {
+        max_iterations: cfg.max_iterations,
+        loss: cfg.loss,
+        loss_scale: cfg.loss_scale,
+    };
+    // 4. Solve; reject the closures the solution still disagrees with; solve again.
+    let solution =
+        solve_rejecting_outliers(&chain, &closure_edges, &solver_cfg, cfg.outlier_sigmas)?;
+    stats.solver_iterations = solution.iterations;
+    let RobustSolution {
+        nodes: optimised,
+        kept: keep,
+        graph,
+        report,
+        ..
+    } = solution;
+    stats.cost_before = total_cost(&graph, &poses, &solver_cfg);
+    stats.cost_after = report.map_or(stats.cost_before, |r| r.final_cost);
+    stats.closures = found
+        .iter()
+        .zip(&closure_edges)
+        .zip(&keep)
+        .map(|((m, e), &kept)| ClosureRecord {
+            scan: processed[m.candidate.node].0,
+            anchor_scan: processed[e.from].0,
+            score: m.score,
+            sigmas_before: sigmas(e, &poses),
+            sigmas_after: sigmas(e, &optimised),
+            kept,
+            matched_pose: m.pose,
+        })
+        .collect();
+    stats.closures_accepted = keep.iter().filter(|&&k| k).count();
+    stats.rejected_by_kernel = keep.len() - stats.closures_accepted;
+    stats.solve_s = t1.elapsed().as_secs_f64();
+    stats.total_s = t0.elapsed().as_secs_f64();
+    Ok(BackendOutput {
+        processed: processed
+            .iter()
+            .zip(&optimised)
+            .map(|(&(i, _), &p)| (i, p))
+            .collect(),
+        changed: stats.closures_accepted > 0,
+        stats,
+    })
+}

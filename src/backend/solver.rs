@@ -1,0 +1,291 @@
+//! Levenberg–Marquardt on the pose graph with a sparse Cholesky factorisation of the normal
+//! equations (`nalgebra-sparse`), and a robust loss on the loop closures only (as
+//! Cartographer puts a Huber loss on its loop-closure constraints and none on the
+//! consecutive ones). The robust loss is applied by iteratively reweighted least squares:
+//! each closure's information is scaled by `ρ'(χ²)` at the current estimate (Triggs et al.,
+//! "Bundle adjustment — a modern synthesis", 1999, sec. 3.3). Node 0 is held fixed (gauge).
+
+use super::pose_graph::{edge_chi2, edge_linearisation, EdgeKind, PoseGraph};
+use crate::geometry::Pose2;
+use nalgebra::{DMatrix, Matrix3};
+use nalgebra_sparse::factorization::CscCholesky;
+use nalgebra_sparse::{CooMatrix, CscMatrix};
+use serde::{Deserialize, Serialize};
+
+/// The robust loss on loop closures, as a function of `s = χ² = eᵀ Ω e`, with scale `k`
+/// (in units of `√χ²`, i.e. standard deviations).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RobustLoss {
+    /// `s` up to `k²`, then `2k√s − k²`: linear growth, so a wrong closure pulls with a
+    /// bounded force.
+    Huber,
+    /// `k² ln(1 + s/k²)`: the pull of a wrong closure fades as its error grows.
+    Cauchy,
+}
+
+impl RobustLoss {
+    /// `ρ(s)`.
+    pub fn cost(self, s: f64, k: f64) -> f64 {
+        let k2 = k * k;
+        match self {
+            RobustLoss::Huber if s <= k2 => s,
+            RobustLoss::Huber => 2.0 * k * s.sqrt() - k2,
+            RobustLoss::Cauchy => k2 * (s / k2).ln_1p(),
+        }
+    }
+
+    /// `ρ'(s)`: the weight of the edge's information in the reweighted problem.
+    pub fn weight(self, s: f64, k: f64) -> f64 {
+        let k2 = k * k;
+        match self {
+            RobustLoss::Huber if s <= k2 => 1.0,
+            RobustLoss::Huber => k / s.sqrt(),
+            RobustLoss::Cauchy => 1.0 / (1.0 + s / k2),
+        }
+    }
+}
+
+/// Settings of the solver.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverConfig {
+    /// Largest number of Levenberg–Marquardt iterations.
+    pub max_iterations: u32,
+    /// Robust loss on closures.
+    pub loss: RobustLoss,
+    /// Scale of the loss, in standard deviations.
+    pub loss_scale: f64,
+}
+
+/// What a solve did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SolveReport {
+    /// Iterations run (accepted and rejected steps).
+    pub iterations: u32,
+    /// Robust cost `Σ ρ(χ²)` at the initial poses.
+    pub initial_cost: f64,
+    /// Robust cost at the solution.
+    pub final_cost: f64,
+}
+
+/// Errors of the solver.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolverError {
+    /// An edge names a node that does not exist or both its ends are the same node.
+    #[error("edge {index} joins nodes {from} and {to}, but the graph has {nodes} nodes")]
+    BadEdge {
+        /// Index of the edge.
+        index: usize,
+        /// Its `from`.
+        from: usize,
+        /// Its `to`.
+        to: usize,
+        /// Number of nodes.
+        nodes: usize,
+    },
+}
+
+/// Robust cost of the graph at `nodes`.
+pub fn total_cost(graph: &PoseGraph, nodes: &[Pose2], cfg: &SolverConfig) -> f64 {
+    graph
+        .edges
+        .iter()
+        .map(|e| {
+            let s = edge_chi2(e, nodes);
+            match e.kind {
+                EdgeKind::Sequential => s,
+                EdgeKind::Closure => cfg.loss.cost(s, cfg.loss_scale),
+            }
+        })
+        .sum()
+}
+
+/// Normal equations `H Δ = -g` at `nodes`, over the nodes 1.. (node 0 fixed), with `λ`
+/// added to the diagonal as `λ · (1 + diag H)`.
+fn normal_equations(
+    graph: &PoseGraph,
+    nodes: &[Pose2],
+    cfg: &SolverConfig,
+    lambda: f64,
+) -> (CscMatrix<f64>, DMatrix<f64>) {
+    let n = 3 * (nodes.len() - 1);
+    let mut coo = CooMatrix::new(n, n);
+    let mut g = DMatrix::zeros(n, 1);
+    let mut diag = vec![0.0; n];
+    // Variable offset of a node, None for the fixed node 0.
+    let var = |k: usize| (k > 0).then(|| 3 * (k - 1));
+    for edge in &graph.edges {
+        let (e, a, b) = edge_linearisation(edge, nodes[edge.from], nodes[edge.to]);
+        let mut omega = edge.information;
+        if edge.kind == EdgeKind::Closure {
+            let s = (e.transpose() * omega * e)[(0, 0)];
+            omega *= cfg.loss.weight(s, cfg.loss_scale);
+        }
+        let blocks: [(Option<usize>, Matrix3<f64>); 2] = [(var(edge.from), a), (var(edge.to), b)];
+        for &(ri, ji) in &blocks {
+            let Some(r) = ri else { continue };
+            let gi = ji.transpose() * omega * e;
+            for k in 0..3 {
+                g[(r + k, 0)] += gi[k];
+            }
+            for &(ci, jj) in &blocks {
+                let Some(c) = ci else { continue };
+                let h = ji.transpose() * omega * jj;
+                coo.push_matrix(r, c, &h);
+                if r == c {
+                    for k in 0..3 {
+                        diag[r + k] += h[(k, k)];
+                    }
+                }
+            }
+        }
+    }
+    for (k, d) in diag.iter().enumerate() {
+        coo.push(k, k, lambda * (1.0 + d));
+    }
+    (CscMatrix::from(&coo), g)
+}
+
+/// Optimises the node poses of `graph` (node 0 stays where it is). Returns the poses and
+/// what the solve did. A graph with one node, or no edges, is returned unchanged.
+pub fn optimize(
+    graph: &PoseGraph,
+    cfg: &SolverConfig,
+) -> Result<(Vec<Pose2>, SolveReport), SolverError> {
+    let count = graph.nodes.len();
+    for (index, e) in graph.edges.iter().enumerate() {
+        if e.from >= count || e.to >= count || e.from == e.to {
+            return Err(SolverError::BadEdge {
+                index,
+                from: e.from,
+                to: e.to,
+                nodes: count,
+            });
+        }
+    }
+    let mut nodes = graph.nodes.clone();
+    let initial_cost = total_cost(graph, &nodes, cfg);
+    let mut report = SolveReport {
+        iterations: 0,
+        initial_cost,
+        final_cost: initial_cost,
+    };
+    if count < 2 || graph.edges.is_empty() {
+        return Ok((nodes, report));
+    }
+    let mut cost = initial_cost;
+    let mut lambda = 1e-4;
+    while report.iterations < cfg.max_iterations {
+        report.iterations += 1;
+        let (h, g) = normal_equations(graph, &nodes, cfg, lambda);
+        let step = match CscCholesky::factor(&h) {
+            Ok(chol) => chol.solve(&(-g)),
+            Err(_) => {
+                // Not positive definite at this damping: damp more and retry.
+                lambda *= 10.0;
+                continue;
+            }
+        };
+        let candidate: Vec<Pose2> = nodes
+            .iter()
+            .enumerate()
+            .map(|(k, &p)| {
+                if k == 0 {
+                    return p;
+                }
+                let o = 3 * (k - 1);
+                Pose2::new(
+                    p.x + step[(o, 0)],
+                    p.y + step[(o + 1, 0)],
+                    p.theta + step[(o + 2, 0)],
+                )
+            })
+            .collect();
+        let new_cost = total_cost(graph, &candidate, cfg);
+        if new_cost.is_finite() && new_cost < cost {
+            let improvement = (cost - new_cost) / cost.max(1e-300);
+            nodes = candidate;
+            cost = new_cost;
+            lambda = (lambda / 3.0).max(1e-9);
+            if improvement < 1e-9 || step.amax() < 1e-9 {
+                break;
+            }
+        } else {
+            lambda *= 4.0;
+            if lambda > 1e12 {
+                break;
+            }
+        }
+    }
+    report.final_cost = cost;
+    Ok((nodes, report))
+}
+
+/// The result of [`solve_rejecting_outliers`].
+#[derive(Debug, Clone)]
+pub struct RobustSolution {
+    /// Optimised poses (the initial ones when no closure was kept).
+    pub nodes: Vec<Pose2>,
+    /// Per closure, whether it stayed in the graph.
+    pub kept: Vec<bool>,
+    /// The graph of the final solve: the chain and the kept closures.
+    pub graph: PoseGraph,
+    /// Report of the final solve (`None` when no closure was kept).
+    pub report: Option<SolveReport>,
+    /// Iterations over all solves.
+    pub iterations: u32,
+}
+
+/// Solves `chain` plus `closures`; then rejects every closure whose error at the solution
+/// is still above `outlier_sigmas` standard deviations (`√χ²`) — the robust loss having
+/// kept it from bending the trajectory, the solution disagrees with it — and solves again
+/// from the initial poses without them.
+pub fn solve_rejecting_outliers(
+    chain: &PoseGraph,
+    closures: &[super::pose_graph::Edge],
+    cfg: &SolverConfig,
+    outlier_sigmas: f64,
+) -> Result<RobustSolution, SolverError> {
+    let with = |keep: &[bool]| {
+        let mut g = chain.clone();
+        g.edges.extend(
+            closures
+                .iter()
+                .zip(keep)
+                .filter(|(_, &k)| k)
+                .map(|(e, _)| *e),
+        );
+        g
+    };
+    let mut keep = vec![true; closures.len()];
+    let mut out = RobustSolution {
+        nodes: chain.nodes.clone(),
+        kept: keep.clone(),
+        graph: chain.clone(),
+        report: None,
+        iterations: 0,
+    };
+    if closures.is_empty() {
+        return Ok(out);
+    }
+    let g = with(&keep);
+    let (nodes, report) = optimize(&g, cfg)?;
+    out.iterations += report.iterations;
+    for (k, e) in closures.iter().enumerate() {
+        keep[k] = edge_chi2(e, &nodes).max(0.0).sqrt() <= outlier_sigmas;
+    }
+    out.kept = keep.clone();
+    if keep.iter().all(|&k| k) {
+        (out.graph, out.nodes, out.report) = (g, nodes, Some(report));
+    } else if keep.iter().any(|&k| k) {
+        let g = with(&keep);
+        let (nodes, report) = optimize(&g, cfg)?;
+        out.iterations += report.iterations;
+        (out.graph, out.nodes, out.report) = (g, nodes, Some(report));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+#[path = "solver_tests.rs"]
+mod tests;

@@ -1,0 +1,174 @@
+use super::*;
+use crate::backend::pose_graph::{diagonal_information, Edge, EdgeKind};
+
+/// A closed square loop of `4 * side` unit steps, 90° turns at the corners: node `k`'s true
+/// pose. The last node is back at the first.
+fn square_loop(side: usize) -> Vec<Pose2> {
+    let mut poses = vec![Pose2::IDENTITY];
+    for k in 0..4 * side {
+        let turn = if (k + 1) % side == 0 {
+            std::f64::consts::FRAC_PI_2
+        } else {
+            0.0
+        };
+        let last = *poses.last().unwrap();
+        poses.push(last.compose(Pose2::new(1.0, 0.0, turn)));
+    }
+    poses
+}
+
+/// The poses implied by the true steps with a heading bias of `drift_rad` per step and a
+/// scale error `scale`.
+fn drifted(truth: &[Pose2], drift_rad: f64, scale: f64) -> Vec<Pose2> {
+    let mut out = vec![truth[0]];
+    for w in truth.windows(2) {
+        let d = w[0].between(w[1]);
+        let d = Pose2::new(d.x * scale, d.y * scale, d.theta + drift_rad);
+        let last = *out.last().unwrap();
+        out.push(last.compose(d));
+    }
+    out
+}
+
+fn max_error(a: &[Pose2], b: &[Pose2]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p.x - q.x).hypot(p.y - q.y))
+        .fold(0.0, f64::max)
+}
+
+fn cfg(loss: RobustLoss) -> SolverConfig {
+    SolverConfig {
+        max_iterations: 50,
+        loss,
+        loss_scale: 1.0,
+    }
+}
+
+#[test]
+fn one_true_closure_pulls_a_drifted_loop_back_onto_the_truth() {
+    let truth = square_loop(10);
+    let start = drifted(&truth, 0.01, 1.02);
+    let before = max_error(&start, &truth);
+    assert!(before > 2.0, "the drift should be large: {before}");
+    // The chain's uncertainty covers its drift (0.01 rad per step against 0.05).
+    let mut g = PoseGraph::chain(&start, diagonal_information(0.05, 0.05));
+    let last = truth.len() - 1;
+    g.add_closure(
+        0,
+        last,
+        truth[0].between(truth[last]),
+        diagonal_information(0.05, 0.02),
+    );
+    let (nodes, report) = optimize(&g, &cfg(RobustLoss::Cauchy)).unwrap();
+    assert!(report.final_cost < 0.5 * report.initial_cost, "{report:?}");
+    let end = nodes[last];
+    assert!(end.translation_norm() < 0.05, "end node at {end:?}");
+    // The closure fixes the shape, not only the end: every node is far closer than before.
+    let after = max_error(&nodes, &truth);
+    assert!(after < 0.25 * before, "max error {before} -> {after}");
+    assert_eq!(nodes[0], start[0], "node 0 is the gauge");
+}
+
+/// A wrong closure (3 m off) on a loop whose chain is exact: the robust loss must keep the
+/// trajectory; without one (a scale so large the loss is quadratic) it folds.
+#[test]
+fn one_wrong_closure_does_not_fold_the_trajectory_under_the_robust_loss() {
+    let truth = square_loop(10);
+    let chain = PoseGraph::chain(&truth, diagonal_information(0.02, 0.005));
+    let closure_info = diagonal_information(0.05, 0.02);
+    let wrong = truth[5]
+        .between(truth[25])
+        .compose(Pose2::new(3.0, 0.0, 0.0));
+    let mut g = chain.clone();
+    g.add_closure(5, 25, wrong, closure_info);
+    let quadratic = SolverConfig {
+        loss_scale: 1e6,
+        ..cfg(RobustLoss::Huber)
+    };
+    let (folded, _) = optimize(&g, &quadratic).unwrap();
+    let folded = max_error(&folded, &truth);
+    assert!(
+        folded > 1.0,
+        "without a robust loss it should fold: {folded}"
+    );
+    // Cauchy alone keeps the trajectory; Huber bounds the pull to a fraction of the fold.
+    let (nodes, _) = optimize(&g, &cfg(RobustLoss::Cauchy)).unwrap();
+    let cauchy = max_error(&nodes, &truth);
+    assert!(
+        cauchy < 0.05,
+        "Cauchy: the wrong closure moved a node {cauchy} m"
+    );
+    let (nodes, _) = optimize(&g, &cfg(RobustLoss::Huber)).unwrap();
+    let huber = max_error(&nodes, &truth);
+    assert!(
+        huber < 0.5 * folded,
+        "Huber: {huber} m against {folded} m folded"
+    );
+    // With either loss, the closure stays far off at the solution, is rejected, and the
+    // solve without it gives back the exact trajectory.
+    let closure = *g.edges.last().unwrap();
+    for loss in [RobustLoss::Huber, RobustLoss::Cauchy] {
+        let sol = solve_rejecting_outliers(&chain, &[closure], &cfg(loss), 3.0).unwrap();
+        assert_eq!(sol.kept, vec![false], "{loss:?}");
+        assert!(max_error(&sol.nodes, &truth) < 1e-9, "{loss:?}");
+    }
+}
+
+#[test]
+fn a_true_closure_wins_over_a_wrong_one_and_only_the_wrong_one_is_rejected() {
+    let truth = square_loop(8);
+    let start = drifted(&truth, 0.008, 1.0);
+    let chain = PoseGraph::chain(&start, diagonal_information(0.05, 0.05));
+    let info = diagonal_information(0.05, 0.02);
+    let last = truth.len() - 1;
+    let closures = [
+        Edge {
+            from: 0,
+            to: last,
+            measurement: truth[0].between(truth[last]),
+            information: info,
+            kind: EdgeKind::Closure,
+        },
+        Edge {
+            from: 3,
+            to: 20,
+            measurement: truth[3]
+                .between(truth[20])
+                .compose(Pose2::new(0.0, 4.0, 0.5)),
+            information: info,
+            kind: EdgeKind::Closure,
+        },
+    ];
+    for loss in [RobustLoss::Huber, RobustLoss::Cauchy] {
+        let sol = solve_rejecting_outliers(&chain, &closures, &cfg(loss), 3.0).unwrap();
+        assert_eq!(sol.kept, vec![true, false], "{loss:?}");
+        let end = sol.nodes[last];
+        assert!(end.translation_norm() < 0.05, "{loss:?}: end at {end:?}");
+    }
+}
+
+#[test]
+fn robust_losses_are_quadratic_near_zero_and_grow_slower_far_out() {
+    for loss in [RobustLoss::Huber, RobustLoss::Cauchy] {
+        assert!((loss.cost(1e-4, 1.0) - 1e-4).abs() < 1e-7);
+        assert!((loss.weight(1e-4, 1.0) - 1.0).abs() < 1e-3);
+        assert!(loss.cost(100.0, 1.0) < 100.0);
+        assert!(loss.weight(100.0, 1.0) < 0.2);
+    }
+    assert!(RobustLoss::Cauchy.cost(1e4, 1.0) < RobustLoss::Huber.cost(1e4, 1.0));
+}
+
+#[test]
+fn an_edge_to_a_missing_node_is_an_error() {
+    let mut g = PoseGraph::chain(
+        &[Pose2::IDENTITY, Pose2::new(1.0, 0.0, 0.0)],
+        Matrix3::identity(),
+    );
+    g.add_closure(0, 7, Pose2::IDENTITY, Matrix3::identity());
+    let err = optimize(&g, &cfg(RobustLoss::Huber)).unwrap_err();
+    assert!(
+        err.to_string().contains("edge 1 joins nodes 0 and 7"),
+        "{err}"
+    );
+}
