@@ -2,20 +2,36 @@
 //! and a waypoints file). The bundled logs are then made with `gridslam simulate`; see
 //! "The bundled worlds and logs" in the README.
 //!
+//! The 1 km loop's world (`maps/long_loop`, 7260 × 3260 cells) is written as a PNG (the
+//! preview writer's grey levels are map_server's), which compresses its courtyard and
+//! margins to a small file; `load_map` reads PGM and PNG alike.
+//!
 //! Run: `cargo run --release --example make_worlds`
 
-use gridslam::export::{save_map, write_bytes_atomically};
-use gridslam::sim::{loop_route, loop_world, office_route, office_world, Route};
+use gridslam::export::{save_map, save_preview, write_bytes_atomically};
+use gridslam::sim::{
+    long_loop_route, long_loop_world, loop_route, loop_world, office_route, office_world,
+    twin_rooms_route, twin_rooms_world, Route,
+};
 use std::path::Path;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     for (name, world, route) in [
         ("office", office_world(), office_route()),
         ("loop", loop_world(), loop_route()),
+        ("long_loop", long_loop_world(), long_loop_route()),
+        ("twin_rooms", twin_rooms_world(), twin_rooms_route()),
     ] {
         let dir = Path::new("maps").join(name);
         std::fs::create_dir_all(&dir)?;
-        save_map(&world, &dir.join("world.pgm"), &dir.join("world.yaml"))?;
+        let (pgm, yaml) = (dir.join("world.pgm"), dir.join("world.yaml"));
+        save_map(&world, &pgm, &yaml)?;
+        if name == "long_loop" {
+            save_preview(&world, &[], &dir.join("world.png"), 1)?;
+            let text = std::fs::read_to_string(&yaml)?.replace("world.pgm", "world.png");
+            write_bytes_atomically(&yaml, text.as_bytes())?;
+            std::fs::remove_file(&pgm)?;
+        }
         let route = Route::new(route)?;
         write_bytes_atomically(&dir.join("route.txt"), route.to_text().as_bytes())?;
         println!(

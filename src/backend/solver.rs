@@ -100,20 +100,51 @@ pub fn total_cost(graph: &PoseGraph, nodes: &[Pose2], cfg: &SolverConfig) -> f64
         .sum()
 }
 
-/// Normal equations `H Δ = -g` at `nodes`, over the nodes 1.. (node 0 fixed), with `λ`
-/// added to the diagonal as `λ · (1 + diag H)`.
+/// A fill-reducing order of the free nodes (1..): `position[k - 1]` is where node `k`'s
+/// three variables go in the normal equations. Approximate minimum degree (Amestoy, Davis,
+/// Duff 1996, the `amd` crate) on the node graph; without it a graph whose closures tie
+/// distant parts of the trajectory together fills the Cholesky factor almost densely
+/// (nalgebra-sparse does no ordering of its own). Falls back to the natural order.
+fn fill_reducing_order(graph: &PoseGraph) -> Vec<usize> {
+    let n = graph.nodes.len() - 1;
+    let natural = || (0..n).collect();
+    let mut columns: Vec<Vec<usize>> = (0..n).map(|k| vec![k]).collect();
+    for e in &graph.edges {
+        if e.from > 0 && e.to > 0 {
+            columns[e.from - 1].push(e.to - 1);
+            columns[e.to - 1].push(e.from - 1);
+        }
+    }
+    let mut a_p = Vec::with_capacity(n + 1);
+    let mut a_i = Vec::new();
+    a_p.push(0usize);
+    for col in &mut columns {
+        col.sort_unstable();
+        col.dedup();
+        a_i.extend_from_slice(col);
+        a_p.push(a_i.len());
+    }
+    match amd::order(n, &a_p, &a_i, &amd::Control::default()) {
+        Ok((_, p_inv, _)) if p_inv.len() == n => p_inv,
+        _ => natural(),
+    }
+}
+
+/// Normal equations `H Δ = -g` at `nodes`, over the nodes 1.. (node 0 fixed) in the order
+/// `position`, with `λ` added to the diagonal as `λ · (1 + diag H)`.
 fn normal_equations(
     graph: &PoseGraph,
     nodes: &[Pose2],
     cfg: &SolverConfig,
     lambda: f64,
+    position: &[usize],
 ) -> (CscMatrix<f64>, DMatrix<f64>) {
     let n = 3 * (nodes.len() - 1);
     let mut coo = CooMatrix::new(n, n);
     let mut g = DMatrix::zeros(n, 1);
     let mut diag = vec![0.0; n];
     // Variable offset of a node, None for the fixed node 0.
-    let var = |k: usize| (k > 0).then(|| 3 * (k - 1));
+    let var = |k: usize| (k > 0).then(|| 3 * position[k - 1]);
     for edge in &graph.edges {
         let (e, a, b) = edge_linearisation(edge, nodes[edge.from], nodes[edge.to]);
         let mut omega = edge.information;
@@ -175,9 +206,10 @@ pub fn optimize(
     }
     let mut cost = initial_cost;
     let mut lambda = 1e-4;
+    let position = fill_reducing_order(graph);
     while report.iterations < cfg.max_iterations {
         report.iterations += 1;
-        let (h, g) = normal_equations(graph, &nodes, cfg, lambda);
+        let (h, g) = normal_equations(graph, &nodes, cfg, lambda, &position);
         let step = match CscCholesky::factor(&h) {
             Ok(chol) => chol.solve(&(-g)),
             Err(_) => {
@@ -193,7 +225,7 @@ pub fn optimize(
                 if k == 0 {
                     return p;
                 }
-                let o = 3 * (k - 1);
+                let o = 3 * position[k - 1];
                 Pose2::new(
                     p.x + step[(o, 0)],
                     p.y + step[(o + 1, 0)],

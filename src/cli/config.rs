@@ -95,10 +95,10 @@ pub struct BackendFlags {
     /// A submap is tried only this much path after it, metres (default 30).
     #[arg(long, value_name = "M")]
     pub min_loop_path: Option<f64>,
-    /// Search closures for every N-th processed scan (default 2).
+    /// Search closures for every N-th processed scan (default 3).
     #[arg(long, value_name = "N")]
     pub closure_stride: Option<usize>,
-    /// Submaps tried per scan, nearest first (default 3).
+    /// Submaps tried per scan, nearest first (default 2).
     #[arg(long, value_name = "N")]
     pub closure_candidates: Option<usize>,
     /// Try submaps within this distance plus the window, metres (default 3).
@@ -107,19 +107,19 @@ pub struct BackendFlags {
     /// Closure search half-width in x and y at zero path, metres (default 0.5).
     #[arg(long, value_name = "M")]
     pub closure_window: Option<f64>,
-    /// Growth of the half-width per metre driven since the submap (default 0.02).
+    /// Growth of the half-width per metre driven since the submap (default 0.01).
     #[arg(long, value_name = "M_PER_M")]
     pub closure_window_per_m: Option<f64>,
-    /// Largest closure search half-width, metres (default 5).
+    /// Largest closure search half-width, metres (default 4).
     #[arg(long, value_name = "M")]
     pub closure_window_max: Option<f64>,
     /// Closure heading half-width at zero path, radians (default 0.1).
     #[arg(long, value_name = "RAD")]
     pub closure_angular_window: Option<f64>,
-    /// Growth of the heading half-width per metre (default 0.002).
+    /// Growth of the heading half-width per metre (default 0.001).
     #[arg(long, value_name = "RAD_PER_M")]
     pub closure_angular_window_per_m: Option<f64>,
-    /// Largest closure heading half-width, radians (default 0.5).
+    /// Largest closure heading half-width, radians (default 0.3).
     #[arg(long, value_name = "RAD")]
     pub closure_angular_window_max: Option<f64>,
     /// Accept a closure from this branch-and-bound score on, in [0, 1] (default 0.55).

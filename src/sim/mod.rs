@@ -34,7 +34,10 @@ pub use laser::{cast_ray, cast_scan, LaserConfig};
 pub use noise::{OdometryNoiseConfig, RangeNoiseConfig};
 pub use route::{follow_route, parse_waypoints, MotionConfig, Route};
 pub use simulate::{simulate, DriftStats, SimConfig, SimOutput};
-pub use world::{loop_route, loop_world, office_route, office_world};
+pub use world::{
+    long_loop_route, long_loop_world, loop_route, loop_world, office_route, office_world,
+    twin_rooms_route, twin_rooms_world,
+};
 
 use crate::export::CellState;
 

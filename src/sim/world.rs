@@ -440,61 +440,92 @@ fn row(from: Point2, to: Point2, normal: Point2, depth_m: f64) -> Row {
 /// gets the map right. The building spans `[0, 71] × [0, 36]` m; the image adds 1 m of
 /// `Unknown` margin.
 pub fn loop_world() -> OccupancyImage {
-    let mut img = blank_world(71.0, 36.0, 1.0);
-    fill_rect(&mut img, p(0.0, 0.0), p(71.0, 36.0), CellState::Free);
-    fill_rect(&mut img, p(11.5, 11.5), p(59.5, 24.5), CellState::Unknown);
-    draw_rect_walls(&mut img, p(0.0, 0.0), p(71.0, 36.0));
-    draw_wall(&mut img, p(0.0, 4.5), p(71.0, 4.5), WALL_M);
-    draw_wall(&mut img, p(0.0, 31.5), p(71.0, 31.5), WALL_M);
-    draw_wall(&mut img, p(4.5, 4.5), p(4.5, 31.5), WALL_M);
-    draw_wall(&mut img, p(66.5, 4.5), p(66.5, 31.5), WALL_M);
-    draw_rect_walls(&mut img, p(6.5, 6.5), p(64.5, 29.5));
-    draw_wall(&mut img, p(6.5, 11.5), p(64.5, 11.5), WALL_M);
-    draw_wall(&mut img, p(6.5, 24.5), p(64.5, 24.5), WALL_M);
-    draw_wall(&mut img, p(11.5, 11.5), p(11.5, 24.5), WALL_M);
-    draw_wall(&mut img, p(59.5, 11.5), p(59.5, 24.5), WALL_M);
+    ring_building(71.0, 36.0, 0x100b)
+}
 
-    let mut rng = Pcg64Mcg::seed_from_u64(0x100b);
+/// A 1 km corridor loop: the [`loop_world`] building stretched to 361 m × 161 m (a 2 m
+/// corridor ring whose centre line is a 350 m × 150 m rectangle, 1000 m around), rooms of
+/// random widths on both sides, niches in the inner corridor walls, a closed courtyard in
+/// the middle. The back end's test world: with odometry drifting 2 % in scale and 0.6°/m in
+/// heading, no particle is near the truth when the robot is back, and only a loop closure
+/// against the submaps of the start gets the map right (`maps/long_loop`).
+pub fn long_loop_world() -> OccupancyImage {
+    ring_building(361.0, 161.0, 0x1000_100b)
+}
+
+/// The route of [`long_loop_world`] (1020 m): like [`loop_route`], once round the ring and
+/// back down the west corridor past the start.
+pub fn long_loop_route() -> Vec<Point2> {
+    let (w, h) = (361.0, 161.0);
+    vec![
+        p(5.5, 16.0),
+        p(5.5, 5.5),
+        p(w - 5.5, 5.5),
+        p(w - 5.5, h - 5.5),
+        p(5.5, h - 5.5),
+        p(5.5, 5.5),
+        p(15.0, 5.5),
+    ]
+}
+
+/// A `w` × `h` m building (see [`loop_world`]) with a 2 m corridor ring 4.5 m inside the
+/// outer walls; `seed` draws the rooms and pilasters.
+fn ring_building(w: f64, h: f64, seed: u64) -> OccupancyImage {
+    let mut img = blank_world(w, h, 1.0);
+    fill_rect(&mut img, p(0.0, 0.0), p(w, h), CellState::Free);
+    fill_rect(&mut img, p(11.5, 11.5), p(w - 11.5, h - 11.5), CellState::Unknown);
+    draw_rect_walls(&mut img, p(0.0, 0.0), p(w, h));
+    draw_wall(&mut img, p(0.0, 4.5), p(w, 4.5), WALL_M);
+    draw_wall(&mut img, p(0.0, h - 4.5), p(w, h - 4.5), WALL_M);
+    draw_wall(&mut img, p(4.5, 4.5), p(4.5, h - 4.5), WALL_M);
+    draw_wall(&mut img, p(w - 4.5, 4.5), p(w - 4.5, h - 4.5), WALL_M);
+    draw_rect_walls(&mut img, p(6.5, 6.5), p(w - 6.5, h - 6.5));
+    draw_wall(&mut img, p(6.5, 11.5), p(w - 6.5, 11.5), WALL_M);
+    draw_wall(&mut img, p(6.5, h - 11.5), p(w - 6.5, h - 11.5), WALL_M);
+    draw_wall(&mut img, p(11.5, 11.5), p(11.5, h - 11.5), WALL_M);
+    draw_wall(&mut img, p(w - 11.5, 11.5), p(w - 11.5, h - 11.5), WALL_M);
+
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
     // (rooms row, part of it facing the corridor, niches?)
     let rows = [
         (
-            row(p(0.0, 4.5), p(71.0, 4.5), p(0.0, -1.0), 4.5),
-            (4.5, 66.5),
+            row(p(0.0, 4.5), p(w, 4.5), p(0.0, -1.0), 4.5),
+            (4.5, w - 4.5),
             false,
         ),
         (
-            row(p(0.0, 31.5), p(71.0, 31.5), p(0.0, 1.0), 4.5),
-            (4.5, 66.5),
+            row(p(0.0, h - 4.5), p(w, h - 4.5), p(0.0, 1.0), 4.5),
+            (4.5, w - 4.5),
             false,
         ),
         (
-            row(p(4.5, 4.5), p(4.5, 31.5), p(-1.0, 0.0), 4.5),
-            (0.0, 27.0),
+            row(p(4.5, 4.5), p(4.5, h - 4.5), p(-1.0, 0.0), 4.5),
+            (0.0, h - 9.0),
             false,
         ),
         (
-            row(p(66.5, 4.5), p(66.5, 31.5), p(1.0, 0.0), 4.5),
-            (0.0, 27.0),
+            row(p(w - 4.5, 4.5), p(w - 4.5, h - 4.5), p(1.0, 0.0), 4.5),
+            (0.0, h - 9.0),
             false,
         ),
         (
-            row(p(6.5, 6.5), p(64.5, 6.5), p(0.0, 1.0), 5.0),
-            (0.0, 58.0),
+            row(p(6.5, 6.5), p(w - 6.5, 6.5), p(0.0, 1.0), 5.0),
+            (0.0, w - 13.0),
             true,
         ),
         (
-            row(p(6.5, 29.5), p(64.5, 29.5), p(0.0, -1.0), 5.0),
-            (0.0, 58.0),
+            row(p(6.5, h - 6.5), p(w - 6.5, h - 6.5), p(0.0, -1.0), 5.0),
+            (0.0, w - 13.0),
             true,
         ),
         (
-            row(p(6.5, 11.5), p(6.5, 24.5), p(1.0, 0.0), 5.0),
-            (0.0, 13.0),
+            row(p(6.5, 11.5), p(6.5, h - 11.5), p(1.0, 0.0), 5.0),
+            (0.0, h - 23.0),
             true,
         ),
         (
-            row(p(64.5, 11.5), p(64.5, 24.5), p(-1.0, 0.0), 5.0),
-            (0.0, 13.0),
+            row(p(w - 6.5, 11.5), p(w - 6.5, h - 11.5), p(-1.0, 0.0), 5.0),
+            (0.0, h - 23.0),
             true,
         ),
     ];
@@ -504,19 +535,69 @@ pub fn loop_world() -> OccupancyImage {
     }
     // Pilasters along the eight corridor faces.
     let faces = [
-        row(p(4.5, 4.5), p(66.5, 4.5), p(0.0, -1.0), 0.0),
-        row(p(4.5, 31.5), p(66.5, 31.5), p(0.0, 1.0), 0.0),
-        row(p(4.5, 4.5), p(4.5, 31.5), p(-1.0, 0.0), 0.0),
-        row(p(66.5, 4.5), p(66.5, 31.5), p(1.0, 0.0), 0.0),
-        row(p(6.5, 6.5), p(64.5, 6.5), p(0.0, 1.0), 0.0),
-        row(p(6.5, 29.5), p(64.5, 29.5), p(0.0, -1.0), 0.0),
-        row(p(6.5, 6.5), p(6.5, 29.5), p(1.0, 0.0), 0.0),
-        row(p(64.5, 6.5), p(64.5, 29.5), p(-1.0, 0.0), 0.0),
+        row(p(4.5, 4.5), p(w - 4.5, 4.5), p(0.0, -1.0), 0.0),
+        row(p(4.5, h - 4.5), p(w - 4.5, h - 4.5), p(0.0, 1.0), 0.0),
+        row(p(4.5, 4.5), p(4.5, h - 4.5), p(-1.0, 0.0), 0.0),
+        row(p(w - 4.5, 4.5), p(w - 4.5, h - 4.5), p(1.0, 0.0), 0.0),
+        row(p(6.5, 6.5), p(w - 6.5, 6.5), p(0.0, 1.0), 0.0),
+        row(p(6.5, h - 6.5), p(w - 6.5, h - 6.5), p(0.0, -1.0), 0.0),
+        row(p(6.5, 6.5), p(6.5, h - 6.5), p(1.0, 0.0), 0.0),
+        row(p(w - 6.5, 6.5), p(w - 6.5, h - 6.5), p(-1.0, 0.0), 0.0),
     ];
     for f in &faces {
         f.pilasters(&mut img, &mut rng, (0.0, f.len()), &openings);
     }
     img
+}
+
+/// Two identical rooms side by side, a wrong loop closure waiting to happen: a 40 m × 24 m
+/// building with a plain 2 m corridor ring (centre line 30 m × 14 m, 88 m around) around a
+/// closed courtyard, and south of it two empty 6 m × 4 m rooms, each with one door in its
+/// middle, 8 m apart, and the same box in the same corner of each. Scans from inside one
+/// room match the other room's map almost perfectly 8 m away (`maps/twin_rooms`).
+pub fn twin_rooms_world() -> OccupancyImage {
+    let mut img = blank_world(40.0, 24.0, 1.0);
+    // Corridor ring and rooms free, walls round them.
+    fill_rect(&mut img, p(4.0, 4.0), p(36.0, 20.0), CellState::Free);
+    fill_rect(&mut img, p(6.0, 6.0), p(34.0, 18.0), CellState::Unknown);
+    draw_rect_walls(&mut img, p(4.0, 4.0), p(36.0, 20.0));
+    draw_rect_walls(&mut img, p(6.0, 6.0), p(34.0, 18.0));
+    for x0 in [8.0, 16.0] {
+        fill_rect(&mut img, p(x0, 0.0), p(x0 + 6.0, 4.0), CellState::Free);
+        draw_rect_walls(&mut img, p(x0, 0.0), p(x0 + 6.0, 4.0));
+        fill_rect(&mut img, p(x0 + 2.5, 3.9), p(x0 + 3.5, 4.1), CellState::Free);
+        fill_rect(&mut img, p(x0 + 4.5, 0.3), p(x0 + 5.7, 1.1), CellState::Occupied);
+    }
+    // A few features along the ring so the corridor itself can be matched.
+    for (x, y) in [(4.2, 10.0), (4.2, 15.0), (25.0, 19.8), (35.8, 8.0), (30.0, 4.2)] {
+        fill_rect(&mut img, p(x - 0.2, y - 0.2), p(x + 0.2, y + 0.2), CellState::Occupied);
+    }
+    img
+}
+
+/// The route of [`twin_rooms_world`]: into room A and out, once round the ring, into room B
+/// and out, and on to room A's door (the true closure).
+pub fn twin_rooms_route() -> Vec<Point2> {
+    vec![
+        p(5.0, 12.0),
+        p(5.0, 5.0),
+        p(11.0, 5.0),
+        p(11.0, 2.0),
+        p(11.0, 5.0),
+        p(35.0, 5.0),
+        p(35.0, 19.0),
+        p(5.0, 19.0),
+        p(5.0, 5.0),
+        p(19.0, 5.0),
+        p(19.0, 2.0),
+        p(19.0, 5.0),
+        p(35.0, 5.0),
+        p(35.0, 19.0),
+        p(5.0, 19.0),
+        p(5.0, 5.0),
+        p(11.0, 5.0),
+        p(11.0, 2.0),
+    ]
 }
 
 /// The default loop route (190 m): from the west corridor south and east along the south
