@@ -8,7 +8,7 @@ use crate::geometry::Pose2;
 use crate::grid::TiledGrid;
 use crate::log::Scan;
 use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
-use crate::render::{render_map, RenderConfig, RenderError};
+use crate::render::{render_map, render_scans, RenderConfig, RenderError};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -196,7 +196,10 @@ pub fn map_scans_cancellable(
         if out.changed {
             poses = poses_from_odometry(scans, &out.processed);
             if cfg.refine.enabled {
-                grid = render_map(scans, &poses, &render_cfg(cfg.resolution_m))?;
+                // The particle's map again, but at the optimised poses: the processed
+                // scans only (the skipped ones are not matched yet and would blur it).
+                let processed_scans = out.processed.iter().map(|&(i, p)| (i, &scans[i], p));
+                grid = render_scans(processed_scans, &render_cfg(cfg.resolution_m))?;
             }
         }
         Some(out)

@@ -134,7 +134,7 @@ fn the_loop_log_needs_the_loop_closure() {
     // particles 0.052 m and 0.95). If the log ever became easy enough for scan matching
     // alone, it would stop testing the loop closure, and this test says so.
     let b = bundled("loop");
-    let cfg = MapperConfig {
+    let mut cfg = MapperConfig {
         particles: 1,
         refine: RefineConfig {
             enabled: false,
@@ -142,8 +142,9 @@ fn the_loop_log_needs_the_loop_closure() {
         },
         ..Default::default()
     };
+    cfg.backend.enabled = false;
     let (e, q) = map_and_measure(&b, &cfg);
-    eprintln!("loop, 1 particle, no refinement: ATE {e:.4} m; {q}");
+    eprintln!("loop, 1 particle, no refinement, no back end: ATE {e:.4} m; {q}");
     assert!(e > 0.15, "scan matching alone got the loop within {e} m");
     assert!(
         q.precision < 0.8,
@@ -225,5 +226,86 @@ fn refinement_does_not_make_the_trajectory_worse() {
     assert!(
         with <= without * 1.05,
         "refined {with} vs unrefined {without}"
+    );
+}
+
+#[test]
+fn the_back_end_closes_the_loop_that_one_particle_cannot() {
+    // One particle follows its own drift round the loop (measured: ATE 0.29 m without the
+    // back end); the loop closures against the submaps of the start bring it to
+    // centimetres (measured 0.072 m).
+    let b = bundled("loop");
+    let mut cfg = MapperConfig {
+        particles: 1,
+        ..Default::default()
+    };
+    let (with, q) = map_and_measure(&b, &cfg);
+    cfg.backend.enabled = false;
+    let (without, _) = map_and_measure(&b, &cfg);
+    eprintln!("loop, 1 particle: ATE {with:.4} m with the back end, {without:.4} m without; {q}");
+    assert!(without > 0.2, "one particle alone got within {without} m");
+    assert!(with < 0.1, "the back end left ATE {with} m");
+}
+
+#[test]
+fn twin_rooms_tempt_wrong_closures_that_are_rejected_and_do_not_fold_the_map() {
+    // Two identical rooms 8 m apart. With a window wide enough to see one room from the
+    // other, the search finds closures between look-alike places; every one the solution
+    // keeps agrees with the truth, the others are rejected (stats say how many), and the
+    // trajectory is as good as without the back end.
+    let b = bundled("twin_rooms");
+    let mut cfg = MapperConfig {
+        particles: 5,
+        ..Default::default()
+    };
+    cfg.backend.window_linear_m = 9.0;
+    cfg.backend.window_linear_max_m = 9.0;
+    cfg.backend.max_distance_m = 10.0;
+    cfg.backend.max_candidates_per_node = 5;
+    let out = map_scans(&b.scans, &cfg, 0.05, &mut |_| {}).unwrap();
+    let backend = out.backend.as_ref().expect("the back end ran");
+    let stats = &backend.stats;
+    eprintln!(
+        "twin rooms: {} closures found, {} kept, {} rejected by the kernel",
+        stats.closures_found, stats.closures_accepted, stats.rejected_by_kernel
+    );
+    assert!(
+        stats.rejected_by_kernel > 0,
+        "no wrong closure was tempting"
+    );
+    assert!(stats.closures_accepted > 0, "no true closure was found");
+    let filter_pose = |scan: usize| {
+        out.processed
+            .iter()
+            .find(|&&(i, _)| i == scan)
+            .map(|&(_, p)| p)
+            .unwrap()
+    };
+    for c in stats.closures.iter().filter(|c| c.kept) {
+        let measured = filter_pose(c.anchor_scan).between(c.matched_pose);
+        let truth = b.truth[c.anchor_scan].1.between(b.truth[c.scan].1);
+        let off = measured.between(truth).translation_norm();
+        assert!(
+            off < 0.3,
+            "kept closure scan {} -> {} is {off} m off the truth",
+            c.scan,
+            c.anchor_scan
+        );
+    }
+    let est: Vec<(f64, Pose2)> = b
+        .scans
+        .iter()
+        .zip(&out.poses)
+        .map(|(s, &p)| (s.timestamp_s, p))
+        .collect();
+    let with = ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
+        .unwrap()
+        .rmse_m;
+    cfg.backend.enabled = false;
+    let (without, _) = map_and_measure(&b, &cfg);
+    eprintln!("twin rooms: ATE {with:.4} m with the back end, {without:.4} m without");
+    assert!(
+        with <= without * 1.1 + 0.005,
+        "the back end made the trajectory worse: {with} against {without}"
     );
 }

@@ -473,7 +473,12 @@ pub fn long_loop_route() -> Vec<Point2> {
 fn ring_building(w: f64, h: f64, seed: u64) -> OccupancyImage {
     let mut img = blank_world(w, h, 1.0);
     fill_rect(&mut img, p(0.0, 0.0), p(w, h), CellState::Free);
-    fill_rect(&mut img, p(11.5, 11.5), p(w - 11.5, h - 11.5), CellState::Unknown);
+    fill_rect(
+        &mut img,
+        p(11.5, 11.5),
+        p(w - 11.5, h - 11.5),
+        CellState::Unknown,
+    );
     draw_rect_walls(&mut img, p(0.0, 0.0), p(w, h));
     draw_wall(&mut img, p(0.0, 4.5), p(w, 4.5), WALL_M);
     draw_wall(&mut img, p(0.0, h - 4.5), p(w, h - 4.5), WALL_M);
@@ -565,12 +570,33 @@ pub fn twin_rooms_world() -> OccupancyImage {
     for x0 in [8.0, 16.0] {
         fill_rect(&mut img, p(x0, 0.0), p(x0 + 6.0, 4.0), CellState::Free);
         draw_rect_walls(&mut img, p(x0, 0.0), p(x0 + 6.0, 4.0));
-        fill_rect(&mut img, p(x0 + 2.5, 3.9), p(x0 + 3.5, 4.1), CellState::Free);
-        fill_rect(&mut img, p(x0 + 4.5, 0.3), p(x0 + 5.7, 1.1), CellState::Occupied);
+        fill_rect(
+            &mut img,
+            p(x0 + 2.5, 3.9),
+            p(x0 + 3.5, 4.1),
+            CellState::Free,
+        );
+        fill_rect(
+            &mut img,
+            p(x0 + 4.5, 0.3),
+            p(x0 + 5.7, 1.1),
+            CellState::Occupied,
+        );
     }
     // A few features along the ring so the corridor itself can be matched.
-    for (x, y) in [(4.2, 10.0), (4.2, 15.0), (25.0, 19.8), (35.8, 8.0), (30.0, 4.2)] {
-        fill_rect(&mut img, p(x - 0.2, y - 0.2), p(x + 0.2, y + 0.2), CellState::Occupied);
+    for (x, y) in [
+        (4.2, 10.0),
+        (4.2, 15.0),
+        (25.0, 19.8),
+        (35.8, 8.0),
+        (30.0, 4.2),
+    ] {
+        fill_rect(
+            &mut img,
+            p(x - 0.2, y - 0.2),
+            p(x + 0.2, y + 0.2),
+            CellState::Occupied,
+        );
     }
     img
 }
