@@ -69,7 +69,8 @@ pub const CSV_HEADER: &str = "index,particles,seed,scans,processed_scans,resampl
 cpu_s,scans_per_s,process_peak_bytes,map_peak_bytes,trajectory_bytes,data_peak_bytes,\
 relations_used,relations_translation_mean_m,relations_translation_std_m,\
 relations_rotation_mean_deg,relations_rotation_std_deg,ate_rmse_m,rpe_translation_rmse_m,\
-rpe_rotation_rmse_deg,map_f1,map_wall_distance_m,diverged";
+rpe_rotation_rmse_deg,map_f1,map_wall_distance_m,diverged,\
+filter_only_relations_translation_mean_m,filter_only_ate_rmse_m";
 
 fn opt<T: ToString>(v: Option<T>) -> String {
     v.map_or(String::new(), |v| v.to_string())
@@ -105,6 +106,8 @@ impl Exporter for CsvExporter {
                 opt(r.map_f1),
                 opt(r.map_wall_distance_m),
                 opt(r.diverged),
+                opt(r.filter_only_relations_translation_mean_m),
+                opt(r.filter_only_ate_rmse_m),
             ];
             out.push_str(&cells.join(","));
             out.push('\n');
@@ -194,7 +197,13 @@ impl Exporter for MarkdownExporter {
             .metric
             .map_or("error".to_string(), |m| m.label().to_string());
         let candidates: Vec<Column> = vec![
-            (metric, |r| r.error, 1.0, 4),
+            (metric.clone(), |r| r.error, 1.0, 4),
+            (
+                format!("filter alone: {metric}"),
+                |r| r.filter_only_error,
+                1.0,
+                4,
+            ),
             ("rotation error (deg)".into(), |r| r.rotation_deg, 1.0, 2),
             ("map F1".into(), |r| r.map_f1, 1.0, 3),
             ("wall time (s)".into(), |r| r.wall_s, 1.0, 2),

@@ -54,6 +54,8 @@ pub(crate) fn fake_records() -> Vec<RunRecord> {
                     rpe_rotation_rmse_deg: None,
                     map_f1: None,
                     map_wall_distance_m: None,
+                    filter_only_relations_translation_mean_m: None,
+                    filter_only_ate_rmse_m: None,
                     diverged: Some(t > 0.2),
                     notes: if measured {
                         Vec::new()

@@ -14,7 +14,7 @@ use super::SweepError;
 use crate::eval::{ate, evaluate_map, evaluate_relations, rpe, MapQualityOptions};
 use crate::geometry::Pose2;
 use crate::log::Scan;
-use crate::slam::map_scans;
+use crate::slam::{map_scans, poses_from_odometry};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -74,6 +74,14 @@ pub struct RunRecord {
     pub map_f1: Option<f64>,
     /// Mean distance from the final map's walls to the nearest true wall, metres.
     pub map_wall_distance_m: Option<f64>,
+    /// The filter alone: relations translation error (mean, metres) of the best particle's
+    /// trajectory before the back end and the refinement (skipped scans by odometry);
+    /// `None` when the back end was off (then the run itself is the filter alone).
+    #[serde(default)]
+    pub filter_only_relations_translation_mean_m: Option<f64>,
+    /// The filter alone: ATE RMSE of that trajectory, metres.
+    #[serde(default)]
+    pub filter_only_ate_rmse_m: Option<f64>,
     /// Whether the run diverged (see [`super::DivergenceThresholds`]); `None` without a
     /// reference.
     pub diverged: Option<bool>,
@@ -215,9 +223,19 @@ fn run_one_observed(
         rpe_rotation_rmse_deg: None,
         map_f1: None,
         map_wall_distance_m: None,
+        filter_only_relations_translation_mean_m: None,
+        filter_only_ate_rmse_m: None,
         diverged: None,
         notes,
     };
+    // The filter alone, side by side with the whole pipeline.
+    let filter_only: Option<Vec<(f64, Pose2)>> = out.backend.as_ref().map(|_| {
+        scans
+            .iter()
+            .zip(poses_from_odometry(scans, &out.processed))
+            .map(|(s, p)| (s.timestamp_s, p))
+            .collect()
+    });
     let eval_err = |source| SweepError::Evaluation {
         particles: run.particles,
         seed: run.seed,
@@ -239,10 +257,18 @@ fn run_one_observed(
             record.relations_translation_std_m = rep.translation_m.map(|m| m.std);
             record.relations_rotation_mean_deg = rep.rotation_deg.map(|m| m.mean);
             record.relations_rotation_std_deg = rep.rotation_deg.map(|m| m.std);
+            if let Some(f) = &filter_only {
+                let rep = evaluate_relations(f, relations, plan.time_tolerance_s);
+                record.filter_only_relations_translation_mean_m = rep.translation_m.map(|m| m.mean);
+            }
         }
         Reference::GroundTruth { truth, true_map } => {
             let a = ate(&trajectory, truth, plan.time_tolerance_s).map_err(eval_err)?;
             record.ate_rmse_m = finite(a.rmse_m);
+            if let Some(f) = &filter_only {
+                let a = ate(f, truth, plan.time_tolerance_s).map_err(eval_err)?;
+                record.filter_only_ate_rmse_m = finite(a.rmse_m);
+            }
             let r = rpe(&trajectory, truth, plan.rpe_delta_m, plan.time_tolerance_s)
                 .map_err(eval_err)?;
             if r.pairs > 0 {

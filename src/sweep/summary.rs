@@ -72,6 +72,15 @@ impl ErrorMetric {
         }
     }
 
+    /// The metric's value for the filter alone in `record` (see
+    /// [`RunRecord::filter_only_ate_rmse_m`]).
+    pub fn of_filter_only(self, record: &RunRecord) -> Option<f64> {
+        match self {
+            ErrorMetric::RelationsTranslation => record.filter_only_relations_translation_mean_m,
+            ErrorMetric::AteRmse => record.filter_only_ate_rmse_m,
+        }
+    }
+
     /// A label with its unit, for axes and table headers.
     pub fn label(self) -> &'static str {
         match self {
@@ -136,6 +145,9 @@ pub struct ParticleSummary {
     pub diverged: Option<usize>,
     /// The primary error ([`Summary::metric`]).
     pub error: Option<Spread>,
+    /// The same error of the filter alone (before the back end and the refinement).
+    #[serde(default)]
+    pub filter_only_error: Option<Spread>,
     /// Relations rotation error, mean per run, degrees.
     pub rotation_deg: Option<Spread>,
     /// Map F1.
@@ -203,6 +215,7 @@ impl Summary {
                         .any(|r| r.diverged.is_some())
                         .then(|| runs.iter().filter(|r| r.diverged == Some(true)).count()),
                     error: metric.and_then(|m| spread(&|r| m.of(r))),
+                    filter_only_error: metric.and_then(|m| spread(&|r| m.of_filter_only(r))),
                     rotation_deg: spread(&|r| r.relations_rotation_mean_deg),
                     map_f1: spread(&|r| r.map_f1),
                     wall_s: spread(&|r| Some(r.wall_s)),
