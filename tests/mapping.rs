@@ -9,7 +9,7 @@ use gridslam::export::{load_map, read_tum, OccupancyImage};
 use gridslam::filter::{Mapper, MapperConfig, RefineConfig};
 use gridslam::log::{read_all, ReaderOptions, Scan};
 use gridslam::render::{render_map, RenderConfig};
-use gridslam::slam::map_scans;
+use gridslam::slam::{map_scans, SlamOutput};
 use gridslam::Pose2;
 use std::path::Path;
 
@@ -114,16 +114,20 @@ fn mapper_beats_odometry_tenfold_and_matches_the_world_on_both_bundled_logs() {
 /// The ATE (m) and map quality of `cfg` on a bundled log.
 fn map_and_measure(b: &Bundled, cfg: &MapperConfig) -> (f64, MapQualityReport) {
     let out = map_scans(&b.scans, cfg, 0.05, &mut |_| {}).unwrap();
+    (output_ate(b, &out), quality(&out.map.to_image(5), &b.world))
+}
+
+/// The ATE (m) of a run's poses on a bundled log.
+fn output_ate(b: &Bundled, out: &SlamOutput) -> f64 {
     let est: Vec<(f64, Pose2)> = b
         .scans
         .iter()
         .zip(&out.poses)
         .map(|(s, &p)| (s.timestamp_s, p))
         .collect();
-    let e = ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
+    ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
         .unwrap()
-        .rmse_m;
-    (e, quality(&out.map.to_image(5), &b.world))
+        .rmse_m
 }
 
 #[test]
@@ -233,7 +237,7 @@ fn refinement_does_not_make_the_trajectory_worse() {
 fn the_back_end_closes_the_loop_that_one_particle_cannot() {
     // One particle follows its own drift round the loop (measured: ATE 0.29 m without the
     // back end); the loop closures against the submaps of the start bring it to
-    // centimetres (measured 0.072 m).
+    // centimetres (measured 0.065 m).
     let b = bundled("loop");
     let mut cfg = MapperConfig {
         particles: 1,

@@ -216,12 +216,16 @@ fn angular_step(points: &[[f32; 2]], resolution_m: f64) -> f64 {
 }
 
 impl Discretised {
+    /// `None` for an empty scan or a non-finite centre (nothing to search).
     fn new(
         grids: &PrecomputedGrids,
         points: &[[f32; 2]],
         center: Pose2,
         window: &SearchWindow,
-    ) -> Self {
+    ) -> Option<Self> {
+        if points.is_empty() || !center.is_finite() {
+            return None;
+        }
         let r = grids.resolution_m;
         let step = angular_step(points, r);
         let lin = if window.linear_m.is_finite() {
@@ -254,14 +258,14 @@ impl Discretised {
                     .collect()
             })
             .collect();
-        Discretised {
+        Some(Discretised {
             center,
             resolution_m: r,
             angular_step_rad: step,
             angular_steps,
             linear_cells,
             cells,
-        }
+        })
     }
 
     /// Mean of level `h` at the points of heading index `a` shifted by `(dx, dy)` cells.
@@ -310,10 +314,7 @@ pub fn branch_and_bound(
     window: &SearchWindow,
     min_score: f64,
 ) -> Option<BnbMatch> {
-    if points_robot.is_empty() || !center.is_finite() {
-        return None;
-    }
-    let d = Discretised::new(grids, points_robot, center, window);
+    let d = Discretised::new(grids, points_robot, center, window)?;
     let top = grids.depth() - 1;
     let block = 1i64 << top;
     let w = d.linear_cells;
@@ -407,10 +408,7 @@ pub fn exhaustive_search(
     window: &SearchWindow,
     min_score: f64,
 ) -> Option<BnbMatch> {
-    if points_robot.is_empty() || !center.is_finite() {
-        return None;
-    }
-    let d = Discretised::new(grids, points_robot, center, window);
+    let d = Discretised::new(grids, points_robot, center, window)?;
     let w = d.linear_cells;
     let mut visited = 0u64;
     let mut best: Option<(f64, Pose2)> = None;
