@@ -35,6 +35,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod backend;
 pub mod check;
 pub mod eval;
 pub mod export;

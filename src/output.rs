@@ -2,8 +2,8 @@
 //! atomically at the end (temp file + rename, see [`crate::export::atomic`]).
 
 use crate::export::{
-    save_map, save_preview_marked, write_bytes_atomically, write_tum, ExportError, OccupancyImage,
-    StampedPose,
+    save_map, save_preview_overlaid, write_bytes_atomically, write_tum, ExportError,
+    OccupancyImage, PreviewLink, StampedPose,
 };
 use crate::geometry::Pose2;
 use std::path::{Path, PathBuf};
@@ -88,16 +88,18 @@ impl OutputDir {
     /// Writes `map.pgm` + `map.yaml` (map_server) and the preview `map.png` with the
     /// trajectory drawn on it.
     pub fn write_map(&self, map: &OccupancyImage, trajectory: &[Pose2]) -> Result<(), OutputError> {
-        self.write_map_marked(map, trajectory, &[])
+        self.write_map_overlaid(map, trajectory, &[], &[])
     }
 
     /// [`OutputDir::write_map`] with the poses in `marked` (e.g. the stretches the map
-    /// check found disagreeing) drawn in the preview's disagreement colour.
-    pub fn write_map_marked(
+    /// check found disagreeing) drawn in the preview's disagreement colour and `links`
+    /// (loop closures) drawn on the preview.
+    pub fn write_map_overlaid(
         &self,
         map: &OccupancyImage,
         trajectory: &[Pose2],
         marked: &[std::ops::Range<usize>],
+        links: &[PreviewLink],
     ) -> Result<(), OutputError> {
         save_map(map, &self.file("map.pgm"), &self.file("map.yaml"))?;
         let scale = if map.width.max(map.height) < 800 {
@@ -105,7 +107,7 @@ impl OutputDir {
         } else {
             1
         };
-        save_preview_marked(map, trajectory, marked, &self.file("map.png"), scale)?;
+        save_preview_overlaid(map, trajectory, marked, links, &self.file("map.png"), scale)?;
         Ok(())
     }
 

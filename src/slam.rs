@@ -2,6 +2,7 @@
 //! a pose, refine the poses against the final map, render the final map, and check every
 //! scan against it ([`crate::check`]).
 
+use crate::backend::{close_loops, BackendError, BackendOutput, SensorSettings};
 use crate::check::{check_map, CheckError, CheckReport};
 use crate::export::StampedPose;
 use crate::filter::{Mapper, MapperConfig, MapperError, StepStats};
@@ -9,7 +10,7 @@ use crate::geometry::{wrap_angle, Pose2};
 use crate::grid::TiledGrid;
 use crate::log::Scan;
 use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
-use crate::render::{render_map, RenderConfig, RenderError};
+use crate::render::{render_map, render_scans, RenderConfig, RenderError};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -26,6 +27,9 @@ pub enum SlamError {
     /// The map check failed.
     #[error(transparent)]
     Check(#[from] CheckError),
+    /// The back end failed.
+    #[error(transparent)]
+    Backend(#[from] BackendError),
     /// No scans were given.
     #[error("no scans to map")]
     NoScans,
@@ -41,6 +45,9 @@ pub struct SlamOutput {
     pub poses: Vec<Pose2>,
     /// Poses of the best particle at the processed scans: `(scan index, pose)`.
     pub processed: Vec<(usize, Pose2)>,
+    /// What the back end did (`None` when it is off); its optimised processed poses are
+    /// what the refinement started from.
+    pub backend: Option<BackendOutput>,
     /// Per processed scan statistics.
     pub stats: Vec<StepStats>,
     /// The final map rendered from `poses` at the map resolution.
@@ -83,6 +90,9 @@ impl SlamOutput {
 pub struct Timings {
     /// The particle filter over all scans.
     pub filter_s: f64,
+    /// The back end (submaps, loop closures, optimisation, and the render of the
+    /// optimised map the refinement matches against).
+    pub backend_s: f64,
     /// Refinement of every scan's pose.
     pub refine_s: f64,
     /// Rendering the final map.
@@ -233,12 +243,37 @@ pub fn map_scans_cancellable(
     let odometry_glitches = mapper.odometry_glitches();
     let best = mapper.into_best().ok_or(SlamError::NoScans)?;
     let processed = best.trajectory.to_vec();
-    let (by_odometry, mut poses) = poses_from_odometry(scans, &processed);
+    let (mut by_odometry, mut poses) = poses_from_odometry(scans, &processed);
     timings.filter_s = t0.elapsed().as_secs_f64();
-    let t1 = Instant::now();
     let render_cfg = |resolution_m| RenderConfig::of_mapper(cfg, resolution_m);
+    // Back end: optimise the processed poses over loop closures; the skipped scans follow
+    // their processed neighbours, and the refinement matches against the optimised map.
+    let t_backend = Instant::now();
+    let mut grid = best.grid;
+    let backend = if cfg.backend.enabled {
+        let settings = SensorSettings {
+            max_usable_range_m: cfg.max_usable_range_m,
+            sensor: cfg.sensor,
+            limits: cfg.limits,
+            matcher: cfg.matcher,
+        };
+        let out = close_loops(scans, &processed, &cfg.backend, &settings)?;
+        if out.changed {
+            (by_odometry, poses) = poses_from_odometry(scans, &out.processed);
+            if cfg.refine.enabled {
+                // The particle's map again, but at the optimised poses: the processed
+                // scans only (the skipped ones are not matched yet and would blur it).
+                let processed_scans = out.processed.iter().map(|&(i, p)| (i, &scans[i], p));
+                grid = render_scans(processed_scans, &render_cfg(cfg.resolution_m))?;
+            }
+        }
+        Some(out)
+    } else {
+        None
+    };
+    timings.backend_s = t_backend.elapsed().as_secs_f64();
+    let t1 = Instant::now();
     if cfg.refine.enabled {
-        let mut grid = best.grid;
         for pass in 0..cfg.refine.passes.max(1) {
             if cancel.load(Ordering::Relaxed) {
                 return Err(SlamError::Cancelled(scans.len()));
@@ -268,6 +303,7 @@ pub fn map_scans_cancellable(
         timings,
         poses,
         processed,
+        backend,
         stats,
         map,
         odometry_glitches,

@@ -82,38 +82,48 @@ fn map_writes_every_output_and_they_read_back() {
 fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
     let tmp = tempfile::tempdir().unwrap();
     let log = short_office_log(tmp.path(), 1600);
-    let run = |threads: &str| {
-        let out = tmp.path().join(format!("t{threads}"));
-        gridslam()
-            .args([
-                "map",
-                "-q",
-                "--seed",
-                "11",
-                "--particles",
-                "12",
-                "--threads",
-                threads,
-                "-o",
-            ])
-            .arg(&out)
-            .arg(&log)
-            .assert()
-            .success();
-        out
-    };
-    let (a, b) = (run("1"), run("2"));
-    for f in [
-        "map.pgm",
-        "map.yaml",
-        "map.png",
-        "trajectory.tum",
-        "config.toml",
+    // The defaults, and the paper's proposal with the wide search at every processed scan.
+    for (name, extra) in [
+        ("default", &[][..]),
+        (
+            "gaussian-wide",
+            &["--proposal", "gaussian", "--wide-search", "always"][..],
+        ),
     ] {
-        assert!(
-            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
-            "{f} differs between 1 and 2 threads"
-        );
+        let run = |threads: &str| {
+            let out = tmp.path().join(format!("{name}-t{threads}"));
+            gridslam()
+                .args([
+                    "map",
+                    "-q",
+                    "--seed",
+                    "11",
+                    "--particles",
+                    "12",
+                    "--threads",
+                    threads,
+                    "-o",
+                ])
+                .arg(&out)
+                .args(extra)
+                .arg(&log)
+                .assert()
+                .success();
+            out
+        };
+        let (a, b) = (run("1"), run("2"));
+        for f in [
+            "map.pgm",
+            "map.yaml",
+            "map.png",
+            "trajectory.tum",
+            "config.toml",
+        ] {
+            assert!(
+                std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+                "{name}: {f} differs between 1 and 2 threads"
+            );
+        }
     }
 }
 

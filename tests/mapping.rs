@@ -9,7 +9,7 @@ use gridslam::export::{load_map, read_tum, OccupancyImage};
 use gridslam::filter::{Mapper, MapperConfig, RefineConfig, WideSearchMode};
 use gridslam::log::{read_all, ReaderOptions, Scan};
 use gridslam::render::{render_map, RenderConfig};
-use gridslam::slam::map_scans;
+use gridslam::slam::{map_scans, SlamOutput};
 use gridslam::Pose2;
 use std::path::Path;
 
@@ -112,18 +112,23 @@ fn mapper_beats_odometry_tenfold_and_matches_the_world_on_both_bundled_logs() {
 }
 
 /// `cfg` run on a bundled log, and the ATE (m) of its trajectory.
-fn map_bundled(b: &Bundled, cfg: &MapperConfig) -> (gridslam::slam::SlamOutput, f64) {
+fn map_bundled(b: &Bundled, cfg: &MapperConfig) -> (SlamOutput, f64) {
     let out = map_scans(&b.scans, cfg, 0.05, &mut |_| {}).unwrap();
+    let e = output_ate(b, &out);
+    (out, e)
+}
+
+/// The ATE (m) of a run's poses on a bundled log.
+fn output_ate(b: &Bundled, out: &SlamOutput) -> f64 {
     let est: Vec<(f64, Pose2)> = b
         .scans
         .iter()
         .zip(&out.poses)
         .map(|(s, &p)| (s.timestamp_s, p))
         .collect();
-    let e = ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
+    ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
         .unwrap()
-        .rmse_m;
-    (out, e)
+        .rmse_m
 }
 
 /// The ATE (m) and map quality of `cfg` on a bundled log.
@@ -140,7 +145,7 @@ fn the_loop_log_needs_the_loop_closure() {
     // particles 0.052 m and 0.95). If the log ever became easy enough for scan matching
     // alone, it would stop testing the loop closure, and this test says so.
     let b = bundled("loop");
-    let cfg = MapperConfig {
+    let mut cfg = MapperConfig {
         particles: 1,
         refine: RefineConfig {
             enabled: false,
@@ -148,8 +153,9 @@ fn the_loop_log_needs_the_loop_closure() {
         },
         ..Default::default()
     };
+    cfg.backend.enabled = false;
     let (e, q) = map_and_measure(&b, &cfg);
-    eprintln!("loop, 1 particle, no refinement: ATE {e:.4} m; {q}");
+    eprintln!("loop, 1 particle, no refinement, no back end: ATE {e:.4} m; {q}");
     assert!(e > 0.15, "scan matching alone got the loop within {e} m");
     assert!(
         q.precision < 0.8,
@@ -271,7 +277,7 @@ fn the_map_check_flags_the_folded_loop_and_passes_the_good_maps() {
     // defaults map both bundled logs within centimetres and are not.
     let loop_log = bundled("loop");
     for seed in [0, 1] {
-        let folded = MapperConfig {
+        let mut folded = MapperConfig {
             particles: 1,
             seed,
             refine: RefineConfig {
@@ -280,8 +286,13 @@ fn the_map_check_flags_the_folded_loop_and_passes_the_good_maps() {
             },
             ..Default::default()
         };
+        // Without the loop closure too: the back end closes this loop even for one
+        // particle (ATE 0.061 m).
+        folded.backend.enabled = false;
         let (e, check) = map_and_check(&loop_log, &folded);
-        eprintln!("loop, 1 particle, no refinement, seed {seed}: ATE {e:.3} m; {check}");
+        eprintln!(
+            "loop, 1 particle, no refinement, no loop closure, seed {seed}: ATE {e:.3} m; {check}"
+        );
         assert!(e > 0.15, "seed {seed} did not fold (ATE {e} m)");
         assert!(!check.stretches.is_empty(), "fold not flagged: {check}");
         // The stretch lies where the lap's two passes of the west corridor meet.
@@ -330,4 +341,85 @@ fn the_map_check_flags_a_true_trajectory_bent_where_the_bent_end_meets_the_start
         assert!(near_end, "stretch away from where the passes meet: {s:?}");
         assert!((s.start_s - b.scans[s.first_scan].timestamp_s).abs() < 1e-9);
     }
+}
+
+#[test]
+fn the_back_end_closes_the_loop_that_one_particle_cannot() {
+    // One particle follows its own drift round the loop (measured: ATE 0.29 m without the
+    // back end); the loop closures against the submaps of the start bring it to
+    // centimetres (measured 0.065 m).
+    let b = bundled("loop");
+    let mut cfg = MapperConfig {
+        particles: 1,
+        ..Default::default()
+    };
+    let (with, q) = map_and_measure(&b, &cfg);
+    cfg.backend.enabled = false;
+    let (without, _) = map_and_measure(&b, &cfg);
+    eprintln!("loop, 1 particle: ATE {with:.4} m with the back end, {without:.4} m without; {q}");
+    assert!(without > 0.2, "one particle alone got within {without} m");
+    assert!(with < 0.1, "the back end left ATE {with} m");
+}
+
+#[test]
+fn twin_rooms_tempt_wrong_closures_that_are_rejected_and_do_not_fold_the_map() {
+    // Two identical rooms 8 m apart. With a window wide enough to see one room from the
+    // other, the search finds closures between look-alike places; every one the solution
+    // keeps agrees with the truth, the others are rejected (stats say how many), and the
+    // trajectory is as good as without the back end.
+    let b = bundled("twin_rooms");
+    let mut cfg = MapperConfig {
+        particles: 5,
+        ..Default::default()
+    };
+    cfg.backend.window_linear_m = 9.0;
+    cfg.backend.window_linear_max_m = 9.0;
+    cfg.backend.max_distance_m = 10.0;
+    cfg.backend.max_candidates_per_node = 5;
+    let out = map_scans(&b.scans, &cfg, 0.05, &mut |_| {}).unwrap();
+    let backend = out.backend.as_ref().expect("the back end ran");
+    let stats = &backend.stats;
+    eprintln!(
+        "twin rooms: {} closures found, {} kept, {} rejected by the kernel",
+        stats.closures_found, stats.closures_accepted, stats.rejected_by_kernel
+    );
+    assert!(
+        stats.rejected_by_kernel > 0,
+        "no wrong closure was tempting"
+    );
+    assert!(stats.closures_accepted > 0, "no true closure was found");
+    let filter_pose = |scan: usize| {
+        out.processed
+            .iter()
+            .find(|&&(i, _)| i == scan)
+            .map(|&(_, p)| p)
+            .unwrap()
+    };
+    for c in stats.closures.iter().filter(|c| c.kept) {
+        let measured = filter_pose(c.anchor_scan).between(c.matched_pose);
+        let truth = b.truth[c.anchor_scan].1.between(b.truth[c.scan].1);
+        let off = measured.between(truth).translation_norm();
+        assert!(
+            off < 0.3,
+            "kept closure scan {} -> {} is {off} m off the truth",
+            c.scan,
+            c.anchor_scan
+        );
+    }
+    let est: Vec<(f64, Pose2)> = b
+        .scans
+        .iter()
+        .zip(&out.poses)
+        .map(|(s, &p)| (s.timestamp_s, p))
+        .collect();
+    let with = ate(&est, &b.truth, DEFAULT_TIME_TOLERANCE_S)
+        .unwrap()
+        .rmse_m;
+    cfg.backend.enabled = false;
+    let (without, _) = map_and_measure(&b, &cfg);
+    eprintln!("twin rooms: ATE {with:.4} m with the back end, {without:.4} m without");
+    assert!(
+        with <= without * 1.1 + 0.005,
+        "the back end made the trajectory worse: {with} against {without}"
+    );
 }

@@ -6,8 +6,10 @@ use super::memory::resident_bytes;
 use super::progress::progress_bar;
 use anyhow::{Context, Result};
 use clap::Args;
+use gridslam::backend::BackendStats;
 use gridslam::check::CheckReport;
 use gridslam::export::{poses_for_scans, read_tum};
+use gridslam::export::{PreviewLink, CLOSURE_RGB, REJECTED_CLOSURE_RGB};
 use gridslam::filter::{MapperConfig, StepStats};
 use gridslam::log::{LogStats, NoReturnMarker};
 use gridslam::output::OutputDir;
@@ -40,6 +42,10 @@ pub struct MapArgs {
     /// timestamp) against the map it implies. Writes map.pgm, map.yaml, map.png, check.json.
     #[arg(long, value_name = "TRAJECTORY.tum")]
     pub check_only: Option<PathBuf>,
+    /// Draw the loop closures on map.png: accepted orange, rejected by the robust kernel
+    /// teal, between the final poses of the two scans.
+    #[arg(long)]
+    pub draw_closures: bool,
     #[command(flatten)]
     pub input: InputFlags,
     #[command(flatten)]
@@ -63,11 +69,18 @@ struct RunStats<'a> {
     scans: usize,
     processed_scans: usize,
     resampling_steps: usize,
+    /// Processed scans where the wide search ran, where its match was taken, and where
+    /// that overrode the odometry beyond the motion model's 3 sigma.
+    wide_searches: usize,
+    wide_taken: usize,
+    odometry_overrides: usize,
     odometry_glitches: usize,
     particles: usize,
     seed: u64,
     threads: usize,
     refined: bool,
+    loop_closure: bool,
+    backend: Option<&'a BackendStats>,
     no_return_marker_m: Option<f64>,
     timings: Timings,
     read_s: f64,
@@ -104,6 +117,29 @@ fn override_warning(steps: &[StepStats]) -> Option<String> {
         s.scan_index,
         s.timestamp_s
     ))
+}
+
+/// The closures the back end found, as segments between the final poses of their scans.
+fn closure_links(output: &gridslam::slam::SlamOutput) -> Vec<PreviewLink> {
+    let Some(b) = &output.backend else {
+        return Vec::new();
+    };
+    b.stats
+        .closures
+        .iter()
+        .filter_map(|c| {
+            let (from, to) = (output.poses.get(c.anchor_scan)?, output.poses.get(c.scan)?);
+            Some(PreviewLink {
+                from: from.translation(),
+                to: to.translation(),
+                rgb: if c.kept {
+                    CLOSURE_RGB
+                } else {
+                    REJECTED_CLOSURE_RGB
+                },
+            })
+        })
+        .collect()
 }
 
 pub fn run(args: &MapArgs) -> Result<()> {
@@ -168,7 +204,12 @@ pub fn run(args: &MapArgs) -> Result<()> {
         .as_ref()
         .map(CheckReport::stretch_ranges)
         .unwrap_or_default();
-    out.write_map_marked(&image, &output.poses, &marked)?;
+    let links = if args.draw_closures {
+        closure_links(&output)
+    } else {
+        Vec::new()
+    };
+    out.write_map_overlaid(&image, &output.poses, &marked, &links)?;
     out.write_toml("config.toml", &cfg)?;
     let write_s = t_write.elapsed().as_secs_f64();
     let stats = RunStats {
@@ -177,11 +218,20 @@ pub fn run(args: &MapArgs) -> Result<()> {
         scans: log.scans.len(),
         processed_scans: output.processed.len(),
         resampling_steps: output.stats.iter().filter(|s| s.resampled).count(),
+        wide_searches: output.stats.iter().filter(|s| s.wide.ran).count(),
+        wide_taken: output.stats.iter().filter(|s| s.wide.applied).count(),
+        odometry_overrides: output
+            .stats
+            .iter()
+            .filter(|s| s.wide.beyond_motion_3_sigma)
+            .count(),
         odometry_glitches: output.odometry_glitches,
         particles: cfg.particles,
         seed: cfg.seed,
         threads: rayon::current_num_threads(),
         refined: cfg.refine.enabled,
+        loop_closure: cfg.backend.enabled,
+        backend: output.backend.as_ref().map(|b| &b.stats),
         no_return_marker_m: log.marker.map(|m| m.range_m),
         timings: output.timings,
         read_s,
@@ -197,6 +247,21 @@ pub fn run(args: &MapArgs) -> Result<()> {
     out.write_json("stats.json", &stats)?;
     if let Some(w) = override_warning(&output.stats) {
         eprintln!("{w}");
+    }
+    if let (false, Some(b)) = (args.quiet, &output.backend) {
+        let s = &b.stats;
+        eprintln!(
+            "back end: {} submaps, {} closures tried, {} found, {} accepted, {} rejected by \
+             the robust kernel, cost {:.1} -> {:.1}, {:.2} s",
+            s.submaps,
+            s.closures_considered,
+            s.closures_found,
+            s.closures_accepted,
+            s.rejected_by_kernel,
+            s.cost_before,
+            s.cost_after,
+            s.total_s
+        );
     }
     if !args.quiet {
         eprintln!(
@@ -235,7 +300,7 @@ fn check_only(
     );
     let (map, report) = check_trajectory(&scans, &poses, cfg, map_resolution)
         .with_context(|| format!("checking '{}' on '{}'", tum.display(), args.log.display()))?;
-    out.write_map_marked(&map.to_image(10), &poses, &report.stretch_ranges())?;
+    out.write_map_overlaid(&map.to_image(10), &poses, &report.stretch_ranges(), &[])?;
     out.write_json("check.json", &report)?;
     if !args.quiet && scans.len() < total {
         eprintln!(

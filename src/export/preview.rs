@@ -9,7 +9,7 @@
 use super::atomic::write_bytes_atomically;
 use super::error::ExportError;
 use super::{CellState, OccupancyImage};
-use crate::geometry::Pose2;
+use crate::geometry::{Point2, Pose2};
 use image::ImageEncoder;
 use std::path::Path;
 
@@ -27,6 +27,22 @@ pub const DISAGREE_RGB: [u8; 3] = [230, 0, 200];
 pub const START_RGB: [u8; 3] = [0, 190, 0];
 /// Colour of the end marker.
 pub const END_RGB: [u8; 3] = [230, 0, 0];
+/// Colour of an accepted loop closure (`--draw-closures`).
+pub const CLOSURE_RGB: [u8; 3] = [255, 140, 0];
+/// Colour of a loop closure the back end rejected.
+pub const REJECTED_CLOSURE_RGB: [u8; 3] = [0, 160, 160];
+
+/// A straight segment drawn over the map (a loop closure between two poses).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreviewLink {
+    /// One end, map frame.
+    pub from: Point2,
+    /// The other end.
+    pub to: Point2,
+    /// Its colour.
+    pub rgb: [u8; 3],
+}
+
 /// The largest preview written, in pixels (3 bytes each in memory).
 pub const MAX_PREVIEW_PIXELS: usize = 200_000_000;
 
@@ -42,20 +58,21 @@ pub fn save_preview(
     path: &Path,
     scale: u32,
 ) -> Result<(), ExportError> {
-    save_preview_marked(image, trajectory, &[], path, scale)
+    save_preview_overlaid(image, trajectory, &[], &[], path, scale)
 }
 
 /// [`save_preview`] with the trajectory's poses in `marked` (ranges of pose indices, e.g.
 /// the stretches the map check found disagreeing) drawn in [`DISAGREE_RGB`], three pixels
-/// wide.
-pub fn save_preview_marked(
+/// wide, and `links` (loop closures) drawn over the trajectory.
+pub fn save_preview_overlaid(
     image: &OccupancyImage,
     trajectory: &[Pose2],
     marked: &[std::ops::Range<usize>],
+    links: &[PreviewLink],
     path: &Path,
     scale: u32,
 ) -> Result<(), ExportError> {
-    let canvas = render(image, trajectory, marked, scale, path)?;
+    let canvas = render(image, trajectory, marked, links, scale, path)?;
     let mut png = Vec::new();
     image::codecs::png::PngEncoder::new(&mut png)
         .write_image(
@@ -121,6 +138,7 @@ fn render(
     image: &OccupancyImage,
     trajectory: &[Pose2],
     marked: &[std::ops::Range<usize>],
+    links: &[PreviewLink],
     scale: u32,
     path: &Path,
 ) -> Result<Canvas, ExportError> {
@@ -230,6 +248,17 @@ fn render(
             }
         }
     }
+    for link in links {
+        let (Some(a), Some(b)) = (
+            to_canvas(&Pose2::new(link.from.x, link.from.y, 0.0)),
+            to_canvas(&Pose2::new(link.to.x, link.to.y, 0.0)),
+        ) else {
+            continue;
+        };
+        if let Some((a, b)) = clip(a, b, w_f, h_f) {
+            canvas.line(pixel(a), pixel(b), link.rgb);
+        }
+    }
     let half = i64::from(scale.max(2));
     let inside = |(u, v): (f64, f64)| (0.0..w_f).contains(&u) && (0.0..h_f).contains(&v);
     let first = trajectory.iter().find_map(to_canvas);
@@ -325,7 +354,7 @@ mod tests {
         let path = dir.path().join("map.png");
         let m = map();
         let traj = four_poses();
-        save_preview_marked(&m, &traj, &[1..3, 7..9], &path, 4).unwrap();
+        save_preview_overlaid(&m, &traj, &[1..3, 7..9], &[], &path, 4).unwrap();
         let img = load(&path);
         // Segment 1-2 is marked, segment 0-1 is not; a range past the end is ignored.
         let (x, y) = px(&m, 1.65, -0.15, 4);

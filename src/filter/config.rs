@@ -5,6 +5,7 @@
 use super::gaussian_proposal::{GaussianConfig, ProposalKind};
 use super::motion_model::MotionModelConfig;
 use super::wide_search::WideSearchConfig;
+use crate::backend::BackendConfig;
 use crate::grid::{LogOddsConfig, MapLimits};
 use crate::matching::{FieldConfig, MatcherConfig};
 use serde::{Deserialize, Serialize};
@@ -57,6 +58,9 @@ pub struct MapperConfig {
     pub gaussian: GaussianConfig,
     /// The consistency check of every scan against the final map.
     pub check: crate::check::CheckConfig,
+    /// The back end between the filter and the refinement: submaps, loop closures and
+    /// pose-graph optimisation.
+    pub backend: BackendConfig,
 }
 
 /// Refinement of the final trajectory: every scan (processed or not) is matched against
@@ -102,6 +106,7 @@ impl Default for MapperConfig {
             proposal: ProposalKind::Gmapping,
             gaussian: GaussianConfig::default(),
             check: crate::check::CheckConfig::default(),
+            backend: BackendConfig::default(),
         }
     }
 }
@@ -166,6 +171,7 @@ impl MapperConfig {
         self.sensor
             .validate()
             .map_err(|m| ConfigError(format!("sensor.{m}")))?;
+        self.backend.validate().map_err(ConfigError)?;
         Ok(())
     }
 }

@@ -339,7 +339,13 @@ impl Mapper {
             let (sx, sy, st) = cfg.motion.sigmas(step_since);
             wide.beyond_motion_3_sigma =
                 c.x.abs() > 3.0 * sx || c.y.abs() > 3.0 * sy || c.theta.abs() > 3.0 * st;
-            let take = (cfg.wide.mixture_share * n as f64).round() as usize;
+            // The wide match is a hypothesis beside the odometry's, never the only one:
+            // at least one particle keeps each (a single particle keeps the odometry's).
+            let take = if n < 2 {
+                0
+            } else {
+                ((cfg.wide.mixture_share * n as f64).round() as usize).clamp(1, n - 1)
+            };
             // Every other particle first, so that both hypotheses keep a spread of
             // lineages.
             for i in (0..n).step_by(2).chain((1..n).step_by(2)).take(take) {

@@ -23,7 +23,8 @@
 //! beyond the map's frontier says nothing either way; counting it as a miss would favour
 //! poses that pull the scan back into the mapped area, as in a corridor. The correction
 //! (prediction⁻¹ ⊕ wide pose, in the robot frame) is then applied to a share
-//! `mixture_share` of the particles, the others keep the odometry's prediction: a mixture
+//! `mixture_share` of the particles (at least one, and never all: a single particle keeps the
+//! odometry's), the others keep the odometry's prediction: a mixture
 //! of the motion model and a scan-driven proposal (Thrun, Fox, Burgard, Dellaert, "Robust
 //! Monte Carlo localization for mobile robots", Artificial Intelligence 128, 2001, sec. 3).
 //! Whichever hypothesis explains the following scans keeps its weight; the selective
