@@ -2,8 +2,10 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
+use gridslam::geometry::Pose2;
+use gridslam::log::ros::BagOptions;
 use gridslam::log::{
-    detect_no_return_range, read_all, set_max_range, LogStats, NoReturnMarker, ReaderOptions, Scan,
+    detect_no_return_range, read_log, set_max_range, LogStats, NoReturnMarker, ReaderOptions, Scan,
 };
 use std::path::Path;
 
@@ -15,9 +17,72 @@ pub struct InputFlags {
     /// (Intel: 81.83, ACES: 50.00), else 81.83.
     #[arg(long, value_name = "M")]
     pub max_range: Option<f64>,
-    /// Skip malformed lines (counted and reported) instead of stopping at the first one.
+    /// Skip malformed lines (counted and reported) instead of stopping at the first one; in a
+    /// bag, messages that do not decode and unusable scans.
     #[arg(long)]
     pub skip_bad_lines: bool,
+    #[command(flatten)]
+    pub bag: BagFlags,
+}
+
+/// How a ROS bag becomes scans (CARMEN logs ignore these).
+#[derive(Debug, Args, Default, Clone)]
+pub struct BagFlags {
+    /// The sensor_msgs/LaserScan topic. Default: the bag's only one.
+    #[arg(long, value_name = "TOPIC")]
+    pub scan_topic: Option<String>,
+    /// Take odometry from this nav_msgs/Odometry topic instead of /tf.
+    #[arg(long, value_name = "TOPIC")]
+    pub odom_topic: Option<String>,
+    /// Odometry frame of the /tf transform odom -> base (default odom).
+    #[arg(long, value_name = "FRAME")]
+    pub odom_frame: Option<String>,
+    /// The robot's frame (default base_link).
+    #[arg(long, value_name = "FRAME")]
+    pub base_frame: Option<String>,
+    /// The laser's pose on the robot, metres and radians, instead of /tf_static's
+    /// base -> laser transform.
+    #[arg(long, value_name = "X,Y,YAW", allow_hyphen_values = true)]
+    pub laser_pose: Option<String>,
+    /// A scan is skipped (and counted) when the odometry samples around its stamp are more
+    /// than this apart, seconds (default 0.5).
+    #[arg(long, value_name = "S")]
+    pub max_odometry_gap: Option<f64>,
+}
+
+impl BagFlags {
+    /// The validated options.
+    pub fn options(&self) -> Result<BagOptions> {
+        let mut o = BagOptions::default();
+        o.scan_topic.clone_from(&self.scan_topic);
+        o.odom_topic.clone_from(&self.odom_topic);
+        if let Some(f) = &self.odom_frame {
+            o.odom_frame.clone_from(f);
+        }
+        if let Some(f) = &self.base_frame {
+            o.base_frame.clone_from(f);
+        }
+        if let Some(text) = &self.laser_pose {
+            let v: Vec<f64> = text
+                .split(',')
+                .map(|p| p.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .ok()
+                .filter(|v: &Vec<f64>| v.len() == 3 && v.iter().all(|x| x.is_finite()))
+                .with_context(|| {
+                    format!("--laser-pose is '{text}', expected three numbers x,y,yaw (m, m, rad)")
+                })?;
+            o.laser_pose = Some(Pose2::new(v[0], v[1], v[2]));
+        }
+        if let Some(g) = self.max_odometry_gap {
+            anyhow::ensure!(
+                g.is_finite() && g > 0.0,
+                "--max-odometry-gap is {g}, must be a positive number of seconds"
+            );
+            o.max_odometry_gap_s = g;
+        }
+        Ok(o)
+    }
 }
 
 /// A log in memory.
@@ -39,8 +104,9 @@ impl InputFlags {
             skip_bad_lines: self.skip_bad_lines,
             ..ReaderOptions::default()
         };
-        let (mut scans, _params, stats) =
-            read_all(path, &opts).with_context(|| format!("reading log '{}'", path.display()))?;
+        let bag = self.bag.options()?;
+        let (mut scans, _params, stats) = read_log(path, &opts, &bag)
+            .with_context(|| format!("reading log '{}'", path.display()))?;
         let mut marker = None;
         if let Some(m) = self.max_range {
             set_max_range(&mut scans, m);

@@ -1,7 +1,9 @@
 //! The command-line interface: argument parsing and glue only; the work is in the library.
 
 pub mod config;
+pub mod convert;
 pub mod eval;
+pub mod info;
 pub mod input;
 pub mod interrupt;
 pub mod map;
@@ -23,7 +25,7 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Build a map and a trajectory from a CARMEN log.
+    /// Build a map and a trajectory from a CARMEN log or a ROS bag.
     Map(Box<map::MapArgs>),
     /// Render the map implied by a log and a known trajectory.
     Render(render::RenderArgs),
@@ -34,9 +36,11 @@ pub enum Command {
     /// Evaluate trajectories and maps.
     #[command(subcommand)]
     Eval(eval::EvalCommand),
-    /// Read a log and print what it holds.
+    /// Convert a log or bag to a CARMEN log, or to a ROS 2 MCAP bag.
+    Convert(Box<convert::ConvertArgs>),
+    /// Read a log and print what it holds (a bag: topics, types, counts, time span, frames).
     Info {
-        /// CARMEN log.
+        /// CARMEN log, ROS 1 bag, ROS 2 MCAP or SQLite bag (file or bag directory).
         log: std::path::PathBuf,
         #[command(flatten)]
         input: input::InputFlags,
@@ -69,19 +73,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Simulate(args) => simulate::run(&args),
         Command::Eval(cmd) => eval::run(&cmd),
         Command::Sweep(cmd) => sweep::run(&cmd),
-        Command::Info { log, input } => {
-            let loaded = input.load(&log)?;
-            say(&loaded.stats)?;
-            if let Some(m) = loaded.marker {
-                say(format!(
-                    "no-return marker: {} m ({} readings, {:.2} %)",
-                    m.range_m,
-                    m.readings,
-                    100.0 * m.share
-                ))?;
-            }
-            Ok(())
-        }
+        Command::Info { log, input } => info::run(&log, &input),
+        Command::Convert(args) => convert::run(&args),
     }
 }
 

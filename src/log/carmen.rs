@@ -21,8 +21,9 @@ use super::carmen_parse::{parse_line, LaserParams, Message, Stamp};
 use super::error::{LineProblem, LogError};
 use super::input::{open_log, Compression};
 use super::record::{LaserGeometry, Param, Record, Scan, ScanSource};
-use super::stats::LogStats;
-use crate::geometry::{wrap_angle, Pose2};
+use super::odometry::{odometry_at, OdomSample};
+use super::stats::{LogStats, PrevScan};
+use crate::geometry::Pose2;
 use std::collections::VecDeque;
 use std::io::{BufRead, Read};
 use std::path::Path;
@@ -64,13 +65,6 @@ impl Default for ReaderOptions {
     }
 }
 
-/// An `ODOM` pose with its ipc time.
-#[derive(Debug, Clone, Copy)]
-struct OdomSample {
-    pose: Pose2,
-    time_s: f64,
-}
-
 /// A record ready to go, or a `RAWLASER` scan waiting for the `ODOM` after it.
 enum Slot {
     Ready(Record),
@@ -85,43 +79,6 @@ enum State {
     Reading,
     AtEnd,
     Done,
-}
-
-/// Odometry at `t` from the `ODOM` samples before and after it: linear in x, y and on the
-/// shortest arc in theta when `t` lies between them, else the nearer one. The flag tells
-/// whether it lay between.
-fn odometry_at(
-    t: f64,
-    before: Option<OdomSample>,
-    after: Option<OdomSample>,
-) -> Option<(Pose2, bool)> {
-    match (before, after) {
-        (None, None) => None,
-        (Some(s), None) | (None, Some(s)) => Some((s.pose, t == s.time_s)),
-        (Some(a), Some(b)) => {
-            if t == a.time_s {
-                return Some((a.pose, true));
-            }
-            if t == b.time_s {
-                return Some((b.pose, true));
-            }
-            let (lo, hi) = (a.time_s.min(b.time_s), a.time_s.max(b.time_s));
-            if lo < t && t < hi {
-                let f = (t - a.time_s) / (b.time_s - a.time_s);
-                let (p, q) = (a.pose, b.pose);
-                let pose = Pose2::new(
-                    p.x + f * (q.x - p.x),
-                    p.y + f * (q.y - p.y),
-                    p.theta + f * wrap_angle(q.theta - p.theta),
-                );
-                Some((pose, true))
-            } else if (t - a.time_s).abs() <= (t - b.time_s).abs() {
-                Some((a.pose, false))
-            } else {
-                Some((b.pose, false))
-            }
-        }
-    }
 }
 
 /// Reads a CARMEN log as an iterator of [`Record`]s in file order.
@@ -142,7 +99,7 @@ pub struct CarmenReader<R> {
     queue: VecDeque<Slot>,
     pending_raw: usize,
     last_odom: Option<OdomSample>,
-    prev_scan: Option<(f64, Pose2, u64)>,
+    prev_scan: Option<PrevScan>,
     stats: LogStats,
     state: State,
 }
@@ -446,33 +403,9 @@ impl<R: BufRead> CarmenReader<R> {
 
     /// Counts a scan on its way out: readings, time order, odometry jumps.
     fn note_scan(&mut self, scan: &Scan) {
-        let s = &mut self.stats;
-        s.scans += 1;
-        s.readings += scan.ranges.len() as u64;
-        for &r in &scan.ranges {
-            s.no_return_readings.count(r, scan.geometry.max_range_m);
-        }
-        let t = scan.timestamp_s;
-        if s.first_scan_time_s.is_none() {
-            s.first_scan_time_s = Some(t);
-        }
-        s.last_scan_time_s = Some(t);
-        if let Some((prev_t, prev_odom, prev_line)) = self.prev_scan {
-            if t < prev_t {
-                s.timestamps_backwards += 1;
-            } else if t == prev_t {
-                s.timestamps_duplicated += 1;
-            }
-            let jump_m = prev_odom.between(scan.odometry).translation_norm();
-            if jump_m > self.opts.max_odometry_jump_m {
-                s.odometry_jumps += 1;
-                s.warn(format!(
-                    "'{}' line {}: odometry jumped {:.2} m since the scan on line {}",
-                    self.name, scan.line, jump_m, prev_line
-                ));
-            }
-        }
-        self.prev_scan = Some((t, scan.odometry, scan.line));
+        let prev = self.prev_scan;
+        let jump = self.opts.max_odometry_jump_m;
+        self.prev_scan = Some(self.stats.note_scan(scan, prev, jump, &self.name, "line"));
     }
 }
 

@@ -152,7 +152,7 @@ impl<W: Write> CarmenWriter<W> {
         match scan.source {
             ScanSource::Flaser => self.write_old(scan, false),
             ScanSource::Rlaser => self.write_old(scan, true),
-            ScanSource::RobotLaser1 => {
+            ScanSource::RobotLaser1 | ScanSource::LaserScan => {
                 self.w.write_all(b"ROBOTLASER1")?;
                 self.write_beams(scan)?;
                 let laser = o.compose(l);

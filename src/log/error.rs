@@ -70,6 +70,10 @@ pub enum LogError {
         problem: LineProblem,
     },
 
+    /// A ROS bag could not be read.
+    #[error(transparent)]
+    Ros(#[from] super::ros::RosError),
+
     /// The log holds no laser scan at all (from [`crate::log::read_all`]).
     #[error(
         "no laser scans found in '{file}', expected FLASER/ROBOTLASER1/RAWLASER lines \
@@ -87,7 +91,7 @@ impl LogError {
         match self {
             LogError::BadLine { line, .. } | LogError::TruncatedLine { line, .. } => Some(*line),
             LogError::Io { line, .. } | LogError::CorruptStream { line, .. } => Some(*line),
-            LogError::Open { .. } | LogError::NoScans { .. } => None,
+            LogError::Open { .. } | LogError::NoScans { .. } | LogError::Ros(_) => None,
         }
     }
 }

@@ -1,7 +1,10 @@
 //! Opening a log file, plain or compressed: the compression is told by the file's first bytes
 //! (gzip `1f 8b`, bzip2 `BZh`), never by its name.
 
-use super::carmen::{CarmenReader, ReaderOptions};
+use super::carmen::{read_all, CarmenReader, ReaderOptions};
+use super::record::{Param, Scan};
+use super::ros::{bag_format, read_bag, BagOptions};
+use super::stats::LogStats;
 use super::error::LogError;
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Cursor, Read};
@@ -95,6 +98,24 @@ pub fn open_log(
     let file = File::open(path).map_err(open_error)?;
     let (reader, compression) = decompressing_reader(file).map_err(open_error)?;
     Ok(CarmenReader::new(reader, name.clone(), opts.clone()).with_compression(compression))
+}
+
+/// Reads a whole log of any format: a CARMEN log (plain, gzip or bzip2), a ROS 1 bag, a ROS 2
+/// MCAP or SQLite bag, or a ROS 2 bag directory, told by the first bytes (a directory by its
+/// `metadata.yaml`), never by the name. `bag` says how a bag becomes scans; CARMEN logs
+/// ignore it. A log without any scan is an error.
+pub fn read_log(
+    path: &Path,
+    opts: &ReaderOptions,
+    bag: &BagOptions,
+) -> Result<(Vec<Scan>, Vec<Param>, LogStats), LogError> {
+    match bag_format(path)? {
+        Some(_) => {
+            let (scans, stats) = read_bag(path, opts, bag)?;
+            Ok((scans, Vec::new(), stats))
+        }
+        None => read_all(path, opts),
+    }
 }
 
 #[cfg(test)]

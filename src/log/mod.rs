@@ -6,13 +6,15 @@ mod carmen_writer;
 mod error;
 mod input;
 mod max_range;
+mod odometry;
 mod record;
+pub mod ros;
 mod stats;
 
 pub use carmen::{read_all, CarmenReader, ReaderOptions, DEFAULT_OLD_FORMAT_MAX_RANGE_M};
 pub use carmen_writer::CarmenWriter;
 pub use error::{LineProblem, LogError};
-pub use input::{decompressing_reader, open_log, Compression};
+pub use input::{decompressing_reader, open_log, read_log, Compression};
 pub use max_range::{detect_no_return_range, set_max_range, NoReturnMarker};
 pub use record::{LaserGeometry, Param, Record, Scan, ScanSource};
 pub use stats::{LogStats, MessageCounts, NoReturnCounts, MAX_KEPT_WARNINGS};

@@ -15,6 +15,8 @@ pub enum ScanSource {
     RobotLaser1,
     /// `RAWLASER1..4` line, the number given; odometry interpolated from `ODOM` lines.
     RawLaser(u8),
+    /// A ROS `sensor_msgs/LaserScan` message from a bag (written to CARMEN as `ROBOTLASER1`).
+    LaserScan,
 }
 
 /// Beam geometry of a laser scan.
@@ -73,7 +75,8 @@ pub struct Scan {
     pub host: String,
     /// The message it came from.
     pub source: ScanSource,
-    /// 1-based line number in the log it was read from (0 if not read from a file).
+    /// 1-based line number in the log it was read from (0 if not read from a file); for a
+    /// scan from a bag, the 1-based index of its message on its topic.
     pub line: u64,
 }
 

@@ -1,5 +1,7 @@
 //! What a reader saw in a log: message counts, odd readings, oddities of time and odometry.
 
+use super::record::Scan;
+use crate::geometry::Pose2;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -106,9 +108,63 @@ pub struct LogStats {
     pub first_scan_time_s: Option<f64>,
     /// ipc timestamp of the last scan, s.
     pub last_scan_time_s: Option<f64>,
+    /// What a bag read found (`None` for CARMEN logs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bag: Option<super::ros::BagStats>,
+}
+
+/// The previous scan as [`LogStats::note_scan`] remembers it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PrevScan {
+    time_s: f64,
+    odometry: Pose2,
+    line: u64,
 }
 
 impl LogStats {
+    /// Counts a scan on its way out of a reader: readings, time order, odometry jumps (more
+    /// than `max_jump_m` since `prev`, warned naming `file` and the scan's `unit`, "line" or
+    /// "message"). Returns what the next call needs as `prev`.
+    pub(crate) fn note_scan(
+        &mut self,
+        scan: &Scan,
+        prev: Option<PrevScan>,
+        max_jump_m: f64,
+        file: &str,
+        unit: &str,
+    ) -> PrevScan {
+        self.scans += 1;
+        self.readings += scan.ranges.len() as u64;
+        for &r in &scan.ranges {
+            self.no_return_readings.count(r, scan.geometry.max_range_m);
+        }
+        let t = scan.timestamp_s;
+        if self.first_scan_time_s.is_none() {
+            self.first_scan_time_s = Some(t);
+        }
+        self.last_scan_time_s = Some(t);
+        if let Some(p) = prev {
+            if t < p.time_s {
+                self.timestamps_backwards += 1;
+            } else if t == p.time_s {
+                self.timestamps_duplicated += 1;
+            }
+            let jump_m = p.odometry.between(scan.odometry).translation_norm();
+            if jump_m > max_jump_m {
+                self.odometry_jumps += 1;
+                self.warn(format!(
+                    "'{file}' {unit} {}: odometry jumped {jump_m:.2} m since the scan on {unit} {}",
+                    scan.line, p.line
+                ));
+            }
+        }
+        PrevScan {
+            time_s: t,
+            odometry: scan.odometry,
+            line: scan.line,
+        }
+    }
+
     /// Keeps a warning if there is room, counts it otherwise.
     pub(crate) fn warn(&mut self, message: String) {
         if self.warnings.len() < MAX_KEPT_WARNINGS {
