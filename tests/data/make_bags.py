@@ -13,6 +13,8 @@ Fixtures (first 300 FLASER scans of maps/office/log.clf.gz, ranges rounded to 0.
   rad; odometry on /tf only (odom -> base_link), mounting on /tf_static.
 - office_odom_lz4.bag (ROS 1, lz4 chunks): the log's own 180 degree laser at base_link,
   odometry on /odom (nav_msgs/Odometry) only, and a second LaserScan topic /scan_rear.
+- tiny_{none,bz2,lz4}.bag, tiny_mcap/, tiny_db3/: the first 6 of those scans (270 degree
+  laser, /tf, /tf_static and /odom), small seeds for the fuzz harness.
 - office_short.clf: the same data as a CARMEN log (ROBOTLASER1 with the 270 degree geometry
   and the mounting): what the bags must map exactly like.
 """
@@ -149,7 +151,8 @@ def write_ros1(path, msgs, compression):
     ts = ros1_typestore()
     path.unlink(missing_ok=True)
     w = Writer1(path)
-    w.set_compression(compression)
+    if compression is not None:
+        w.set_compression(compression)
     with w:
         conns = {}
         for topic, msgtype, log, msg in msgs:
@@ -193,6 +196,11 @@ def fixtures():
                Writer1.CompressionFormat.LZ4)
     write_ros2(HERE / 'office_tf_mcap', messages(ts2, scans, True, True, False), StoragePlugin.MCAP)
     write_ros2(HERE / 'office_tf_db3', messages(ts2, scans, True, True, False), StoragePlugin.SQLITE3)
+    tiny = scans[:6]
+    for name, c in (('none', None), ('bz2', Writer1.CompressionFormat.BZ2), ('lz4', Writer1.CompressionFormat.LZ4)):
+        write_ros1(HERE / f'tiny_{name}.bag', messages(ts1, tiny, True, True, True), c)
+    write_ros2(HERE / 'tiny_mcap', messages(ts2, tiny, True, True, True), StoragePlugin.MCAP)
+    write_ros2(HERE / 'tiny_db3', messages(ts2, tiny, True, True, True), StoragePlugin.SQLITE3)
     with open(HERE / 'office_short.clf', 'w') as f:
         f.write('# the first 300 scans of maps/office/log.clf.gz as tests/data/make_bags.py puts them in the bags\n')
         for s in scans:

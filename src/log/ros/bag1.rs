@@ -156,6 +156,14 @@ pub(crate) fn read(
     check_structure(file, &bytes)?;
     drop(bytes);
     let bag = RosBag::new(path).map_err(open)?;
+    for record in bag.index_records() {
+        record.map_err(|e| {
+            corrupt(
+                file,
+                format!("its index section (after the messages) is truncated or corrupt ({e}); `rosbag reindex` rebuilds it"),
+            )
+        })?;
+    }
     let mut connections: HashMap<u32, (String, String)> = HashMap::new();
     for (chunk_no, record) in bag.chunk_records().enumerate() {
         let bad_chunk = |e: rosbag::Error| corrupt(file, format!("chunk {}: {e}", chunk_no + 1));

@@ -27,6 +27,9 @@ use crate::log::stats::{LogStats, PrevScan};
 use crate::log::ReaderOptions;
 use std::path::Path;
 
+/// The host name of scans from bags (CARMEN lines need one).
+pub const BAG_HOST: &str = "ros";
+
 /// How a bag becomes scans. `Default` gives the documented defaults.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BagOptions {
@@ -309,7 +312,7 @@ pub fn read_bag(
             odometry: pose,
             timestamp_s: stamp_s,
             logger_timestamp_s: m.log_time_ns as f64 * 1e-9,
-            host: String::new(),
+            host: BAG_HOST.to_string(),
             source: ScanSource::LaserScan,
             line: m.index,
         };

@@ -9,7 +9,7 @@
 
 mod bag1;
 mod bag_scans;
-mod cdr_types;
+pub mod cdr_types;
 mod contents;
 mod error;
 mod info;
@@ -21,7 +21,7 @@ mod sqlite;
 mod tf;
 mod wire;
 
-pub use bag_scans::{read_bag, BagOptions, BagStats};
+pub use bag_scans::{read_bag, BagOptions, BagStats, BAG_HOST};
 pub use contents::TopicSummary;
 pub use error::RosError;
 pub use info::{bag_info, BagInfo};
