@@ -1,8 +1,9 @@
 //! A self-contained mutation fuzzer for the CARMEN log reader and the map_server loader that
 //! runs on the stable toolchain inside `cargo test`.
 //!
-//! Seeds are the small logs in `tests/fuzz_corpus/` (plain, gzip, bzip2) and map_server maps
-//! built in this file. A seeded PCG generator stacks byte and token mutations on a seed (bit
+//! Seeds are the small logs in `tests/fuzz_corpus/` (plain, gzip, bzip2), map_server maps
+//! built in this file, and the small ROS bags of `tests/data/` (ROS 1 uncompressed, bz2 and
+//! lz4 chunks; MCAP from `rosbags` and zstd-chunked from gridslam's writer; SQLite). A seeded PCG generator stacks byte and token mutations on a seed (bit
 //! flips, inserted and deleted bytes, duplicated, swapped and spliced lines, numbers replaced
 //! by huge/negative/NaN/inf/garbage values, truncation; compressed seeds are mutated either
 //! as text and re-compressed or as raw compressed bytes) and every input is run to the end on
@@ -21,7 +22,8 @@
 //! --test fuzz_reader -- --nocapture --test-threads 1` is the ten-minute run.
 
 use gridslam::export::{load_map, MapYaml};
-use gridslam::log::{decompressing_reader, CarmenReader, ReaderOptions, Record};
+use gridslam::log::ros::{write_mcap, BagOptions};
+use gridslam::log::{decompressing_reader, read_log, CarmenReader, ReaderOptions, Record};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -1103,4 +1105,97 @@ fn load_map_ignores_bytes_after_the_raster() {
     pgm.extend_from_slice(b"trailing garbage");
     let map = load_pair(MAP_YAML, &pgm).unwrap();
     assert_eq!((map.width, map.height), (1, 1));
+}
+
+// ---------------------------------------------------------------------------------------------
+// The ROS bag readers.
+// ---------------------------------------------------------------------------------------------
+
+fn bag_seeds() -> Vec<Vec<u8>> {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let mut seeds: Vec<Vec<u8>> = [
+        "tiny_none.bag",
+        "tiny_bz2.bag",
+        "tiny_lz4.bag",
+        "tiny_mcap/tiny_mcap.mcap",
+        "tiny_db3/tiny_db3.db3",
+    ]
+    .iter()
+    .map(|f| std::fs::read(data.join(f)).expect("bag seed"))
+    .collect();
+    let (scans, _, _) =
+        read_log(&data.join("tiny_mcap"), &ReaderOptions::default(), &BagOptions::default())
+            .expect("tiny MCAP reads");
+    seeds.push(write_mcap(&scans[..3]).expect("MCAP written"));
+    seeds
+}
+
+/// Reads `bytes` as a bag file, strictly and skipping bad messages. Contracts: a read that
+/// succeeds has scans and counts them; an error names the file; what the strict read gives,
+/// the skipping read gives too.
+fn check_bag_input(bytes: &[u8]) -> Result<(), String> {
+    let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
+    let path = dir.path().join("input.bag");
+    std::fs::write(&path, bytes).map_err(|e| e.to_string())?;
+    let mut results = Vec::new();
+    for skip in [false, true] {
+        let opts = ReaderOptions {
+            skip_bad_lines: skip,
+            ..ReaderOptions::default()
+        };
+        let r = read_log(&path, &opts, &BagOptions::default());
+        match &r {
+            Ok((scans, _, stats)) => {
+                if scans.is_empty() || stats.scans != scans.len() as u64 {
+                    return Err(format!("{} scans but stats say {}", scans.len(), stats.scans));
+                }
+            }
+            Err(e) => {
+                if !e.to_string().contains("input.bag") {
+                    return Err(format!("error does not name the file: {e}"));
+                }
+            }
+        }
+        // Compared as text: NaN ranges are equal there.
+        results.push(r.map(|(scans, _, _)| format!("{scans:?}")).ok());
+    }
+    if let (Some(strict), skipping) = (&results[0], &results[1]) {
+        if skipping.as_ref() != Some(strict) {
+            return Err("the skipping read differs from a successful strict read".into());
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn every_bag_seed_reads() {
+    for seed in bag_seeds() {
+        check_bag_input(&seed).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("seed.bag");
+        std::fs::write(&path, &seed).unwrap();
+        let (scans, _, _) =
+            read_log(&path, &ReaderOptions::default(), &BagOptions::default()).unwrap();
+        assert!(scans.len() >= 3);
+    }
+}
+
+#[test]
+fn fuzz_bag_readers_find_no_panic_hang_or_runaway_allocation() {
+    let seeds = bag_seeds();
+    let worker = Worker::new(check_bag_input);
+    if replay("bag_reader", &worker) {
+        return;
+    }
+    let (count, _) = fuzz_loop("bag_reader", fuzz_seconds(), &worker, |rng| {
+        let seed = pick(rng, &seeds);
+        if rng.gen_bool(0.1) {
+            let mut cut = seed.clone();
+            cut.truncate(rng.gen_range(0..seed.len()));
+            cut
+        } else {
+            mutate(rng, seed, &[])
+        }
+    });
+    assert!(count > 0);
 }
