@@ -447,3 +447,105 @@ fn a_closed_stdout_pipe_ends_quietly_instead_of_panicking() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert!(out.status.success(), "{stderr}");
 }
+
+fn test_data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+#[test]
+fn map_of_a_ros_bag_writes_the_carmen_runs_map_and_trajectory() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut outputs = Vec::new();
+    for (i, input) in ["office_short.clf", "office_tf_mcap", "office_tf.bag", "office_tf_db3"]
+        .iter()
+        .enumerate()
+    {
+        let out = tmp.path().join(format!("out{i}"));
+        gridslam()
+            .args(["map", "-q", "--particles", "5", "-o"])
+            .arg(&out)
+            .arg(test_data(input))
+            .assert()
+            .success();
+        let traj = std::fs::read(out.join("trajectory.tum")).unwrap();
+        let map = std::fs::read(out.join("map.pgm")).unwrap();
+        outputs.push((input, traj, map));
+    }
+    let (_, traj0, map0) = &outputs[0];
+    for (input, traj, map) in &outputs[1..] {
+        assert!(traj == traj0, "{input}: trajectory differs from the CARMEN run's");
+        assert!(map == map0, "{input}: map differs from the CARMEN run's");
+    }
+}
+
+#[test]
+fn convert_moves_a_log_to_mcap_and_back_and_info_lists_the_bag() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mcap = tmp.path().join("office.mcap");
+    let clf = tmp.path().join("back.clf");
+    gridslam()
+        .arg("convert")
+        .arg(test_data("office_short.clf"))
+        .arg("-o")
+        .arg(&mcap)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("wrote 300 scans"));
+    gridslam()
+        .arg("info")
+        .arg(&mcap)
+        .assert()
+        .success()
+        .stdout(
+            predicate::str::contains("ROS 2 MCAP")
+                .and(predicate::str::contains("/scan"))
+                .and(predicate::str::contains("sensor_msgs/LaserScan"))
+                .and(predicate::str::contains("300 messages"))
+                .and(predicate::str::contains("base_link -> laser (/tf_static)"))
+                .and(predicate::str::contains("odom -> base_link (/tf, 300)")),
+        );
+    gridslam()
+        .arg("convert")
+        .arg(&mcap)
+        .arg("-o")
+        .arg(&clf)
+        .assert()
+        .success();
+    // An existing output needs --force.
+    gridslam()
+        .arg("convert")
+        .arg(&mcap)
+        .arg("-o")
+        .arg(&clf)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("--force"));
+    let opts = Default::default();
+    let (a, _, _) = gridslam::log::read_all(&test_data("office_short.clf"), &opts).unwrap();
+    let (b, _, _) = gridslam::log::read_all(&clf, &opts).unwrap();
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(format!("{:?}", x.ranges), format!("{:?}", y.ranges));
+        assert!(x.odometry.between(y.odometry).translation_norm() < 1e-12);
+    }
+}
+
+#[test]
+fn bag_flags_with_bad_values_are_errors_naming_the_flag() {
+    for (flag, value, says) in [
+        ("--laser-pose", "1,2", "--laser-pose is '1,2'"),
+        ("--max-odometry-gap", "0", "--max-odometry-gap is 0"),
+        ("--scan-topic", "/nope", "no topic /nope (given by --scan-topic)"),
+    ] {
+        let tmp = tempfile::tempdir().unwrap();
+        gridslam()
+            .args(["map", "-q", flag, value, "-o"])
+            .arg(tmp.path().join("out"))
+            .arg(test_data("office_tf.bag"))
+            .assert()
+            .failure()
+            .stderr(predicate::str::contains(says));
+    }
+}

@@ -201,22 +201,44 @@ impl LogStats {
 impl fmt::Display for LogStats {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let m = &self.messages;
-        writeln!(
-            f,
-            "log '{}': {} lines ({} comments, {} empty)",
-            self.file, self.lines, self.comments, self.empty_lines
-        )?;
-        write!(
-            f,
-            "  messages: FLASER {}, RLASER {}, ROBOTLASER1 {}",
-            m.flaser, m.rlaser, m.robotlaser1
-        )?;
-        for (i, n) in m.rawlaser.iter().enumerate() {
-            if *n > 0 {
-                write!(f, ", RAWLASER{} {}", i + 1, n)?;
+        if let Some(b) = &self.bag {
+            let p = b.laser_pose;
+            writeln!(
+                f,
+                "log '{}': {}, scans from {} (frame {}, mounted at x {} m, y {} m, yaw {} rad), \
+                 odometry from {}",
+                self.file,
+                b.format.name(),
+                b.scan_topic,
+                b.laser_frame,
+                p.x,
+                p.y,
+                p.theta,
+                b.odometry
+            )?;
+            writeln!(
+                f,
+                "  scans without odometry (skipped): {}, readings below range_min: {}",
+                b.scans_without_odometry, b.readings_below_range_min
+            )?;
+        } else {
+            writeln!(
+                f,
+                "log '{}': {} lines ({} comments, {} empty)",
+                self.file, self.lines, self.comments, self.empty_lines
+            )?;
+            write!(
+                f,
+                "  messages: FLASER {}, RLASER {}, ROBOTLASER1 {}",
+                m.flaser, m.rlaser, m.robotlaser1
+            )?;
+            for (i, n) in m.rawlaser.iter().enumerate() {
+                if *n > 0 {
+                    write!(f, ", RAWLASER{} {}", i + 1, n)?;
+                }
             }
+            writeln!(f, ", ODOM {}, PARAM {}", m.odom, m.param)?;
         }
-        writeln!(f, ", ODOM {}, PARAM {}", m.odom, m.param)?;
         if !self.skipped_messages.is_empty() {
             let list: Vec<String> = self
                 .skipped_messages
