@@ -4,9 +4,10 @@
 //! and the LaserScan's beam geometry.
 //!
 //! Decisions where ROS is silent or gridslam differs:
-//! - Scans are delivered in log-time order (the order they were recorded in; ties in bag
-//!   order), each with its own `header.stamp` as `timestamp_s` and its log time as
-//!   `logger_timestamp_s`.
+//! - Scans are delivered in bag order (the order they were written in: chunk by chunk, and in
+//!   a chunk or an SQLite table in insertion order), as CARMEN scans stay in file order, even
+//!   where clocks jump back (Intel's do 631 times); each keeps its own `header.stamp` as
+//!   `timestamp_s` and its log time as `logger_timestamp_s`.
 //! - Ranges are `float32`; each becomes the `f64` of its shortest decimal form (`2.34f32`
 //!   becomes `2.34`, not `2.3399999141693115`), so a log converted to a bag maps exactly as
 //!   the log does.
@@ -235,8 +236,7 @@ pub fn read_bag(
     let contents = collect(path, bag.scan_topic.as_deref(), opts.max_beams, opts.skip_bad_lines, &mut stats)?;
     let topic = scan_topic(&contents, bag, &file)?;
     let (odometry, odometry_name) = odometry_source(&contents, bag, &file)?;
-    let mut messages: Vec<&ScanMessage> = contents.scans.get(&topic).into_iter().flatten().collect();
-    messages.sort_by_key(|m| m.log_time_ns);
+    let messages: Vec<&ScanMessage> = contents.scans.get(&topic).into_iter().flatten().collect();
     let laser_frame = messages
         .first()
         .map(|m| frame_name(&m.msg.header.frame_id).to_string())

@@ -4,8 +4,8 @@
 //! `/tf_static` transform `base_link -> laser` (again whenever it changes).
 //!
 //! Each message is stamped with the scan's ipc time; its log time is the scan's logger time,
-//! raised where needed so that log times never go backwards (readers sort by log time, and the
-//! scans must come back in the order written). Ranges are written as `float32`; a reading with
+//! raised where needed so that log times never go backwards (players such as `ros2 bag play`
+//! sort by log time, and the scans must come in the order written). Ranges are written as `float32`; a reading with
 //! at most 7 significant digits reads back exactly (see `bag_scans`).
 
 use super::cdr_types::{self as t, to_cdr, Covariance, Time};

@@ -11,8 +11,8 @@ use std::path::Path;
 /// First bytes of an SQLite database.
 pub const MAGIC: &[u8] = b"SQLite format 3\0";
 
-/// Calls `visit` with every message of the `.db3` file at `path`, in time order (ties in
-/// insertion order).
+/// Calls `visit` with every message of the `.db3` file at `path`, in insertion order (the
+/// order recorded).
 pub(crate) fn read(
     path: &Path,
     file: &str,
@@ -44,7 +44,7 @@ pub(crate) fn read(
         }
     }
     let mut q = db
-        .prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id")
+        .prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY id")
         .map_err(sql)?;
     let mut rows = q.query([]).map_err(sql)?;
     while let Some(row) = rows.next().map_err(sql)? {
