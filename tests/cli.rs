@@ -458,9 +458,14 @@ fn test_data(name: &str) -> PathBuf {
 fn map_of_a_ros_bag_writes_the_carmen_runs_map_and_trajectory() {
     let tmp = tempfile::tempdir().unwrap();
     let mut outputs = Vec::new();
-    for (i, input) in ["office_short.clf", "office_tf_mcap", "office_tf.bag", "office_tf_db3"]
-        .iter()
-        .enumerate()
+    for (i, input) in [
+        "office_short.clf",
+        "office_tf_mcap",
+        "office_tf.bag",
+        "office_tf_db3",
+    ]
+    .iter()
+    .enumerate()
     {
         let out = tmp.path().join(format!("out{i}"));
         gridslam()
@@ -475,7 +480,10 @@ fn map_of_a_ros_bag_writes_the_carmen_runs_map_and_trajectory() {
     }
     let (_, traj0, map0) = &outputs[0];
     for (input, traj, map) in &outputs[1..] {
-        assert!(traj == traj0, "{input}: trajectory differs from the CARMEN run's");
+        assert!(
+            traj == traj0,
+            "{input}: trajectory differs from the CARMEN run's"
+        );
         assert!(map == map0, "{input}: map differs from the CARMEN run's");
     }
 }
@@ -493,19 +501,14 @@ fn convert_moves_a_log_to_mcap_and_back_and_info_lists_the_bag() {
         .assert()
         .success()
         .stdout(predicate::str::contains("wrote 300 scans"));
-    gridslam()
-        .arg("info")
-        .arg(&mcap)
-        .assert()
-        .success()
-        .stdout(
-            predicate::str::contains("ROS 2 MCAP")
-                .and(predicate::str::contains("/scan"))
-                .and(predicate::str::contains("sensor_msgs/LaserScan"))
-                .and(predicate::str::contains("300 messages"))
-                .and(predicate::str::contains("base_link -> laser (/tf_static)"))
-                .and(predicate::str::contains("odom -> base_link (/tf, 300)")),
-        );
+    gridslam().arg("info").arg(&mcap).assert().success().stdout(
+        predicate::str::contains("ROS 2 MCAP")
+            .and(predicate::str::contains("/scan"))
+            .and(predicate::str::contains("sensor_msgs/LaserScan"))
+            .and(predicate::str::contains("300 messages"))
+            .and(predicate::str::contains("base_link -> laser (/tf_static)"))
+            .and(predicate::str::contains("odom -> base_link (/tf, 300)")),
+    );
     gridslam()
         .arg("convert")
         .arg(&mcap)
@@ -537,7 +540,11 @@ fn bag_flags_with_bad_values_are_errors_naming_the_flag() {
     for (flag, value, says) in [
         ("--laser-pose", "1,2", "--laser-pose is '1,2'"),
         ("--max-odometry-gap", "0", "--max-odometry-gap is 0"),
-        ("--scan-topic", "/nope", "no topic /nope (given by --scan-topic)"),
+        (
+            "--scan-topic",
+            "/nope",
+            "no topic /nope (given by --scan-topic)",
+        ),
     ] {
         let tmp = tempfile::tempdir().unwrap();
         gridslam()

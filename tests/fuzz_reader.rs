@@ -1123,9 +1123,12 @@ fn bag_seeds() -> Vec<Vec<u8>> {
     .iter()
     .map(|f| std::fs::read(data.join(f)).expect("bag seed"))
     .collect();
-    let (scans, _, _) =
-        read_log(&data.join("tiny_mcap"), &ReaderOptions::default(), &BagOptions::default())
-            .expect("tiny MCAP reads");
+    let (scans, _, _) = read_log(
+        &data.join("tiny_mcap"),
+        &ReaderOptions::default(),
+        &BagOptions::default(),
+    )
+    .expect("tiny MCAP reads");
     seeds.push(write_mcap(&scans[..3]).expect("MCAP written"));
     seeds
 }
@@ -1147,7 +1150,11 @@ fn check_bag_input(bytes: &[u8]) -> Result<(), String> {
         match &r {
             Ok((scans, _, stats)) => {
                 if scans.is_empty() || stats.scans != scans.len() as u64 {
-                    return Err(format!("{} scans but stats say {}", scans.len(), stats.scans));
+                    return Err(format!(
+                        "{} scans but stats say {}",
+                        scans.len(),
+                        stats.scans
+                    ));
                 }
             }
             Err(e) => {

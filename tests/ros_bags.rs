@@ -13,7 +13,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
 }
 
 fn read(path: &Path, bag: &BagOptions) -> Result<Vec<Scan>, LogError> {
@@ -26,7 +28,11 @@ fn read_ok(path: &Path, bag: &BagOptions) -> Vec<Scan> {
 
 fn err_text(path: &Path, bag: &BagOptions) -> String {
     match read(path, bag) {
-        Ok(s) => panic!("{} read {} scans, expected an error", path.display(), s.len()),
+        Ok(s) => panic!(
+            "{} read {} scans, expected an error",
+            path.display(),
+            s.len()
+        ),
         Err(e) => e.to_string(),
     }
 }
@@ -41,12 +47,28 @@ fn assert_same_scans(got: &[Scan], want: &[Scan], tol: f64, what: &str) {
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
         assert_eq!(g.ranges.len(), w.ranges.len(), "{what}: scan {i} beams");
         for (a, b) in g.ranges.iter().zip(&w.ranges) {
-            assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "{what}: scan {i}: {a} vs {b}");
+            assert!(
+                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                "{what}: scan {i}: {a} vs {b}"
+            );
         }
         assert_eq!(g.geometry, w.geometry, "{what}: scan {i} geometry");
-        assert!(close(g.odometry, w.odometry, tol), "{what}: scan {i} odometry {:?} vs {:?}", g.odometry, w.odometry);
-        assert!(close(g.laser_offset, w.laser_offset, tol), "{what}: scan {i} mounting {:?} vs {:?}", g.laser_offset, w.laser_offset);
-        assert!((g.timestamp_s - w.timestamp_s).abs() < 1e-6, "{what}: scan {i} stamp");
+        assert!(
+            close(g.odometry, w.odometry, tol),
+            "{what}: scan {i} odometry {:?} vs {:?}",
+            g.odometry,
+            w.odometry
+        );
+        assert!(
+            close(g.laser_offset, w.laser_offset, tol),
+            "{what}: scan {i} mounting {:?} vs {:?}",
+            g.laser_offset,
+            w.laser_offset
+        );
+        assert!(
+            (g.timestamp_s - w.timestamp_s).abs() < 1e-6,
+            "{what}: scan {i} stamp"
+        );
     }
 }
 
@@ -57,7 +79,12 @@ fn every_fixture_bag_reads_to_the_scans_of_its_carmen_log() {
     // 270 degree laser, mounted off-centre, odometry on /tf only.
     assert_eq!(carmen[0].ranges.len(), 270);
     assert!(carmen[0].laser_offset.translation_norm() > 0.2);
-    for bag in ["office_tf.bag", "office_tf_mcap", "office_tf_db3", "office_tf_mcap/office_tf_mcap.mcap"] {
+    for bag in [
+        "office_tf.bag",
+        "office_tf_mcap",
+        "office_tf_db3",
+        "office_tf_mcap/office_tf_mcap.mcap",
+    ] {
         let scans = read_ok(&data(bag), &BagOptions::default());
         assert_same_scans(&scans, &carmen, 1e-12, bag);
     }
@@ -96,24 +123,41 @@ fn odometry_topic_and_lz4_chunks_read_like_tf_and_bz2() {
         assert!(close(a.odometry, b.odometry, 1e-12));
         assert!((a.geometry.start_angle_rad - (-90f64).to_radians()).abs() < 1e-15);
     }
-    let tiny = ["tiny_none.bag", "tiny_bz2.bag", "tiny_lz4.bag", "tiny_mcap", "tiny_db3"];
+    let tiny = [
+        "tiny_none.bag",
+        "tiny_bz2.bag",
+        "tiny_lz4.bag",
+        "tiny_mcap",
+        "tiny_db3",
+    ];
     let first = read_ok(&data(tiny[0]), &BagOptions::default());
     assert_eq!(first.len(), 6);
     for name in &tiny[1..] {
-        assert_same_scans(&read_ok(&data(name), &BagOptions::default()), &first, 0.0, name);
+        assert_same_scans(
+            &read_ok(&data(name), &BagOptions::default()),
+            &first,
+            0.0,
+            name,
+        );
     }
 }
 
 #[test]
 fn several_laser_topics_need_scan_topic_and_the_error_lists_them() {
     let msg = err_text(&data("office_odom_lz4.bag"), &BagOptions::default());
-    assert!(msg.contains("/scan, /scan_rear") && msg.contains("--scan-topic"), "{msg}");
+    assert!(
+        msg.contains("/scan, /scan_rear") && msg.contains("--scan-topic"),
+        "{msg}"
+    );
     let opts = BagOptions {
         scan_topic: Some("/laser".into()),
         ..BagOptions::default()
     };
     let msg = err_text(&data("office_odom_lz4.bag"), &opts);
-    assert!(msg.contains("no topic /laser") && msg.contains("/scan, /scan_rear"), "{msg}");
+    assert!(
+        msg.contains("no topic /laser") && msg.contains("/scan, /scan_rear"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -123,13 +167,19 @@ fn a_topic_of_the_wrong_type_is_an_error_naming_both_types() {
         ..BagOptions::default()
     };
     let msg = err_text(&data("office_odom_lz4.bag"), &opts);
-    assert!(msg.contains("/odom is nav_msgs/Odometry") && msg.contains("sensor_msgs/LaserScan"), "{msg}");
+    assert!(
+        msg.contains("/odom is nav_msgs/Odometry") && msg.contains("sensor_msgs/LaserScan"),
+        "{msg}"
+    );
     let opts = BagOptions {
         odom_topic: Some("/tf".into()),
         ..BagOptions::default()
     };
     let msg = err_text(&data("office_tf.bag"), &opts);
-    assert!(msg.contains("/tf is tf2_msgs/TFMessage") && msg.contains("--odom-topic"), "{msg}");
+    assert!(
+        msg.contains("/tf is tf2_msgs/TFMessage") && msg.contains("--odom-topic"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -139,7 +189,12 @@ fn missing_transforms_are_errors_naming_frames_found_and_the_fix() {
         ..BagOptions::default()
     };
     let msg = err_text(&data("office_odom_lz4.bag"), &opts);
-    assert!(msg.contains("no transform odom -> base_link on /tf") && msg.contains("--odom-topic") && msg.contains("/odom"), "{msg}");
+    assert!(
+        msg.contains("no transform odom -> base_link on /tf")
+            && msg.contains("--odom-topic")
+            && msg.contains("/odom"),
+        "{msg}"
+    );
     let opts = BagOptions {
         base_frame: "base_footprint".into(),
         odom_frame: "odom".into(),
@@ -158,7 +213,10 @@ fn missing_transforms_are_errors_naming_frames_found_and_the_fix() {
         ..BagOptions::default()
     };
     let msg = err_text(&mcap, &opts);
-    assert!(msg.contains("no transform robot -> laser") && msg.contains("--laser-pose"), "{msg}");
+    assert!(
+        msg.contains("no transform robot -> laser") && msg.contains("--laser-pose"),
+        "{msg}"
+    );
     let opts = BagOptions {
         laser_pose: Some(Pose2::new(0.5, 0.0, 0.0)),
         ..opts
@@ -182,7 +240,9 @@ fn carmen_to_mcap_to_carmen_keeps_every_range_and_pose() {
             assert!((x - y).abs() <= 1e-7 * y.abs(), "{x} vs {y}");
         }
         assert_eq!(b.geometry, c.geometry);
-        assert!(close(b.odometry, c.odometry, 1e-12) && close(b.laser_offset, c.laser_offset, 1e-12));
+        assert!(
+            close(b.odometry, c.odometry, 1e-12) && close(b.laser_offset, c.laser_offset, 1e-12)
+        );
         assert!((b.timestamp_s - c.timestamp_s).abs() < 1e-6);
     }
     // ... and back to CARMEN, bit for bit what the bag gave.
@@ -200,7 +260,12 @@ fn carmen_to_mcap_to_carmen_keeps_every_range_and_pose() {
     // A log whose ranges have at most 7 digits (as the real logs) comes back exactly.
     let short = read_ok(&data("office_tf_mcap"), &BagOptions::default());
     std::fs::write(&mcap, write_mcap(&short).unwrap()).unwrap();
-    assert_same_scans(&read_ok(&mcap, &BagOptions::default()), &short, 1e-12, "fixture via MCAP");
+    assert_same_scans(
+        &read_ok(&mcap, &BagOptions::default()),
+        &short,
+        1e-12,
+        "fixture via MCAP",
+    );
 }
 
 fn truncated_copy(src: &Path, dir: &Path, keep: f64) -> PathBuf {
@@ -240,7 +305,10 @@ fn a_chunk_that_fails_to_decompress_is_an_error_naming_the_chunk() {
     let path = dir.path().join("corrupt.bag");
     std::fs::write(&path, &bytes).unwrap();
     let msg = err_text(&path, &BagOptions::default());
-    assert!(msg.contains("corrupt.bag") && msg.contains("chunk 1"), "{msg}");
+    assert!(
+        msg.contains("corrupt.bag") && msg.contains("chunk 1"),
+        "{msg}"
+    );
 }
 
 /// An MCAP file with one LaserScan channel: messages `scans`, `tf` transforms on /tf and one
@@ -266,7 +334,12 @@ fn crafted_mcap(path: &Path, scan_times: &[f64], tf_times: &[f64], bad: Option<u
     for &tt in tf_times {
         let stamp = t::Time::from_seconds(tt).unwrap();
         let m = t::TfMessage {
-            transforms: vec![t::transform(stamp, "odom", "base_link", Pose2::new(tt, 0.0, 0.0))],
+            transforms: vec![t::transform(
+                stamp,
+                "odom",
+                "base_link",
+                Pose2::new(tt, 0.0, 0.0),
+            )],
         };
         put(&mut w, tf_ch, tt, &t::to_cdr(&m).unwrap());
     }
@@ -299,9 +372,19 @@ fn crafted_mcap(path: &Path, scan_times: &[f64], tf_times: &[f64], bad: Option<u
 fn a_message_not_matching_its_type_is_named_by_topic_and_index_or_skipped() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bad_message.mcap");
-    crafted_mcap(&path, &[1.0, 2.0, 3.0], &[0.75, 1.25, 1.75, 2.25, 2.75, 3.25], Some(1));
+    crafted_mcap(
+        &path,
+        &[1.0, 2.0, 3.0],
+        &[0.75, 1.25, 1.75, 2.25, 2.75, 3.25],
+        Some(1),
+    );
     let msg = err_text(&path, &BagOptions::default());
-    assert!(msg.contains("bad_message.mcap") && msg.contains("topic /scan message 2") && msg.contains("LaserScan"), "{msg}");
+    assert!(
+        msg.contains("bad_message.mcap")
+            && msg.contains("topic /scan message 2")
+            && msg.contains("LaserScan"),
+        "{msg}"
+    );
     let lenient = ReaderOptions {
         skip_bad_lines: true,
         ..ReaderOptions::default()
@@ -309,7 +392,11 @@ fn a_message_not_matching_its_type_is_named_by_topic_and_index_or_skipped() {
     let (scans, _, stats) = read_log(&path, &lenient, &BagOptions::default()).unwrap();
     assert_eq!(scans.len(), 2);
     assert_eq!(stats.bad_lines, 1);
-    assert!(stats.warnings[0].contains("message 2"), "{:?}", stats.warnings);
+    assert!(
+        stats.warnings[0].contains("message 2"),
+        "{:?}",
+        stats.warnings
+    );
 }
 
 #[test]
@@ -317,8 +404,14 @@ fn scans_without_odometry_nearby_are_skipped_and_counted_not_guessed() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("gaps.mcap");
     // Odometry at 1..2 s and 5..6 s; scans before, inside, in the gap and after.
-    crafted_mcap(&path, &[0.5, 1.5, 3.5, 5.25, 7.0], &[1.0, 1.5, 2.0, 5.0, 5.5, 6.0], None);
-    let (scans, _, stats) = read_log(&path, &ReaderOptions::default(), &BagOptions::default()).unwrap();
+    crafted_mcap(
+        &path,
+        &[0.5, 1.5, 3.5, 5.25, 7.0],
+        &[1.0, 1.5, 2.0, 5.0, 5.5, 6.0],
+        None,
+    );
+    let (scans, _, stats) =
+        read_log(&path, &ReaderOptions::default(), &BagOptions::default()).unwrap();
     let stamps: Vec<f64> = scans.iter().map(|s| s.timestamp_s).collect();
     assert_eq!(stamps, vec![1.5, 5.25]);
     assert!((scans[0].odometry.x - 1.5).abs() < 1e-9 && (scans[1].odometry.x - 5.25).abs() < 1e-9);
@@ -336,7 +429,8 @@ fn laser_scan_semantics_no_returns_and_negative_increment() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("semantics.mcap");
     crafted_mcap(&path, &[1.0], &[0.75, 1.25], None);
-    let (scans, _, stats) = read_log(&path, &ReaderOptions::default(), &BagOptions::default()).unwrap();
+    let (scans, _, stats) =
+        read_log(&path, &ReaderOptions::default(), &BagOptions::default()).unwrap();
     let s = &scans[0];
     // 1.0 is a hit; 0.2 (below range_min), NaN, inf and 12 (beyond range_max) never are.
     let hits: Vec<bool> = s.ranges.iter().map(|&r| s.is_return(r)).collect();
@@ -354,9 +448,16 @@ fn a_file_that_is_no_bag_or_log_is_not_taken_for_one() {
     std::fs::create_dir(&d).unwrap();
     let msg = err_text(&d, &BagOptions::default());
     assert!(msg.contains("metadata.yaml"), "{msg}");
-    std::fs::write(d.join("metadata.yaml"), "rosbag2_bagfile_information:\n  storage_identifier: rosbag_v1\n").unwrap();
+    std::fs::write(
+        d.join("metadata.yaml"),
+        "rosbag2_bagfile_information:\n  storage_identifier: rosbag_v1\n",
+    )
+    .unwrap();
     let msg = err_text(&d, &BagOptions::default());
-    assert!(msg.contains("rosbag_v1") && msg.contains("sqlite3 and mcap"), "{msg}");
+    assert!(
+        msg.contains("rosbag_v1") && msg.contains("sqlite3 and mcap"),
+        "{msg}"
+    );
     assert!(matches!(
         read(&d, &BagOptions::default()),
         Err(LogError::Ros(RosError::Metadata { .. }))

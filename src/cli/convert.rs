@@ -33,7 +33,9 @@ pub fn run(args: &ConvertArgs) -> Result<()> {
         out.display()
     );
     let loaded = args.input.load(&args.log)?;
-    let to_mcap = out.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+    let to_mcap = out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
     if to_mcap {
         let bytes = write_mcap(&loaded.scans).context("converting to MCAP")?;
         write_bytes_atomically(out, &bytes)?;

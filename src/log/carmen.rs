@@ -20,8 +20,8 @@
 use super::carmen_parse::{parse_line, LaserParams, Message, Stamp};
 use super::error::{LineProblem, LogError};
 use super::input::{open_log, Compression};
-use super::record::{LaserGeometry, Param, Record, Scan, ScanSource};
 use super::odometry::{odometry_at, OdomSample};
+use super::record::{LaserGeometry, Param, Record, Scan, ScanSource};
 use super::stats::{LogStats, PrevScan};
 use crate::geometry::Pose2;
 use std::collections::VecDeque;

@@ -2,10 +2,10 @@
 //! (gzip `1f 8b`, bzip2 `BZh`), never by its name.
 
 use super::carmen::{read_all, CarmenReader, ReaderOptions};
+use super::error::LogError;
 use super::record::{Param, Scan};
 use super::ros::{bag_format, read_bag, BagOptions};
 use super::stats::LogStats;
-use super::error::LogError;
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Cursor, Read};
 use std::path::Path;

@@ -106,7 +106,11 @@ mod tests {
         let p = s.at(1.5, 1.0).unwrap();
         assert!((p.x - 1.0).abs() < 1e-12);
         // 3.0 -> -3.0 rad is 0.283 rad across pi, not 6 rad back through zero.
-        assert!((p.theta.abs() - std::f64::consts::PI).abs() < 1e-9, "{}", p.theta);
+        assert!(
+            (p.theta.abs() - std::f64::consts::PI).abs() < 1e-9,
+            "{}",
+            p.theta
+        );
     }
 
     #[test]

@@ -72,7 +72,10 @@ fn record_at(bytes: &[u8], pos: u64) -> Option<RawRecord<'_>> {
 
 impl RawRecord<'_> {
     fn field(&self, name: &[u8]) -> Option<&[u8]> {
-        self.fields.iter().find(|(n, _)| *n == name).map(|(_, v)| *v)
+        self.fields
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| *v)
     }
     fn op(&self) -> Option<u8> {
         self.field(b"op").and_then(|v| v.first().copied())
@@ -116,7 +119,10 @@ fn check_structure(file: &str, bytes: &[u8]) -> Result<(), RosError> {
     let mut chunk = 0u64;
     while pos < index_pos {
         let rec = record_at(bytes, pos).ok_or_else(|| {
-            corrupt(file, format!("record at byte {pos} runs past the end of the file"))
+            corrupt(
+                file,
+                format!("record at byte {pos} runs past the end of the file"),
+            )
         })?;
         if rec.op() == Some(OP_CHUNK) {
             chunk += 1;

@@ -83,7 +83,10 @@ pub struct BagStats {
 /// `v` as the `f64` of its shortest decimal form.
 fn widen(v: f32) -> f64 {
     if v.is_finite() {
-        ryu::Buffer::new().format_finite(v).parse().unwrap_or(f64::from(v))
+        ryu::Buffer::new()
+            .format_finite(v)
+            .parse()
+            .unwrap_or(f64::from(v))
     } else {
         f64::from(v)
     }
@@ -113,14 +116,20 @@ fn geometry(m: &ScanMessage) -> Result<LaserGeometry, String> {
         return Err("the scan has no ranges".into());
     }
     if !(start.is_finite() && inc.is_finite() && inc != 0.0) {
-        return Err(format!("angle_min {start} / angle_increment {inc} must be finite, the increment non-zero"));
+        return Err(format!(
+            "angle_min {start} / angle_increment {inc} must be finite, the increment non-zero"
+        ));
     }
     let fov = inc.abs() * (n - 1) as f64;
     if fov > std::f64::consts::TAU + 1e-3 {
-        return Err(format!("{n} beams {inc} rad apart span {fov:.3} rad, more than a full turn"));
+        return Err(format!(
+            "{n} beams {inc} rad apart span {fov:.3} rad, more than a full turn"
+        ));
     }
     if !(max.is_finite() && max > 0.0) {
-        return Err(format!("range_max is {max}, must be a positive number of metres"));
+        return Err(format!(
+            "range_max is {max}, must be a positive number of metres"
+        ));
     }
     if !m.msg.header.stamp_s().is_finite() {
         return Err("header.stamp is not a finite time".into());
@@ -132,31 +141,53 @@ fn geometry(m: &ScanMessage) -> Result<LaserGeometry, String> {
     })
 }
 
+/// Checks that `topic`, named by `flag`, is in the bag with messages of `kind`.
+fn check_topic(
+    c: &BagContents,
+    topic: &str,
+    flag: &'static str,
+    kind: MessageKind,
+    file: &str,
+) -> Result<(), RosError> {
+    let expected = match kind {
+        MessageKind::LaserScan => "sensor_msgs/LaserScan",
+        MessageKind::Odometry => "nav_msgs/Odometry",
+        MessageKind::TfMessage => "tf2_msgs/TFMessage",
+        MessageKind::Other => "a known type",
+    };
+    let Some(t) = c.topics.get(topic) else {
+        return Err(RosError::TopicNotFound {
+            file: file.into(),
+            topic: topic.to_string(),
+            flag,
+            expected,
+            candidates: c.topics_of(kind),
+        });
+    };
+    if MessageKind::of(&t.type_name) != kind {
+        return Err(RosError::WrongTopicType {
+            file: file.into(),
+            topic: topic.to_string(),
+            flag,
+            found: t.type_name.clone(),
+            expected,
+        });
+    }
+    Ok(())
+}
+
 fn odometry_source(
     c: &BagContents,
     opts: &BagOptions,
     file: &str,
 ) -> Result<(OdometrySeries, String), RosError> {
     if let Some(topic) = &opts.odom_topic {
-        let Some(t) = c.topics.get(topic) else {
-            return Err(RosError::TopicNotFound {
-                file: file.into(),
-                topic: topic.clone(),
-                flag: "--odom-topic",
-                expected: "nav_msgs/Odometry",
-                candidates: c.topics_of(MessageKind::Odometry),
-            });
-        };
-        if MessageKind::of(&t.type_name) != MessageKind::Odometry {
-            return Err(RosError::WrongTopicType {
-                file: file.into(),
-                topic: topic.clone(),
-                flag: "--odom-topic",
-                found: t.type_name.clone(),
-                expected: "nav_msgs/Odometry",
-            });
-        }
-        let samples = c.odometry.get(topic).map(|o| o.samples.clone()).unwrap_or_default();
+        check_topic(c, topic, "--odom-topic", MessageKind::Odometry, file)?;
+        let samples = c
+            .odometry
+            .get(topic)
+            .map(|o| o.samples.clone())
+            .unwrap_or_default();
         return Ok((OdometrySeries::new(samples), topic.clone()));
     }
     let (odom, base) = (frame_name(&opts.odom_frame), frame_name(&opts.base_frame));
@@ -176,26 +207,8 @@ fn odometry_source(
 }
 
 fn scan_topic(c: &BagContents, opts: &BagOptions, file: &str) -> Result<String, RosError> {
-    let lasers = c.topics_of(MessageKind::LaserScan);
     if let Some(topic) = &opts.scan_topic {
-        let Some(t) = c.topics.get(topic) else {
-            return Err(RosError::TopicNotFound {
-                file: file.into(),
-                topic: topic.clone(),
-                flag: "--scan-topic",
-                expected: "sensor_msgs/LaserScan",
-                candidates: lasers,
-            });
-        };
-        if MessageKind::of(&t.type_name) != MessageKind::LaserScan {
-            return Err(RosError::WrongTopicType {
-                file: file.into(),
-                topic: topic.clone(),
-                flag: "--scan-topic",
-                found: t.type_name.clone(),
-                expected: "sensor_msgs/LaserScan",
-            });
-        }
+        check_topic(c, topic, "--scan-topic", MessageKind::LaserScan, file)?;
         return Ok(topic.clone());
     }
     let candidates: Vec<&String> = c
@@ -207,16 +220,23 @@ fn scan_topic(c: &BagContents, opts: &BagOptions, file: &str) -> Result<String, 
     match candidates.as_slice() {
         [one] => Ok((*one).clone()),
         [] => {
-            let all: Vec<String> =
-                c.topics.values().map(|t| format!("{} ({})", t.topic, t.type_name)).collect();
+            let all: Vec<String> = c
+                .topics
+                .values()
+                .map(|t| format!("{} ({})", t.topic, t.type_name))
+                .collect();
             Err(RosError::NoLaserTopic {
                 file: file.into(),
-                topics: if all.is_empty() { "none".into() } else { all.join(", ") },
+                topics: if all.is_empty() {
+                    "none".into()
+                } else {
+                    all.join(", ")
+                },
             })
         }
         _ => Err(RosError::AmbiguousLaserTopic {
             file: file.into(),
-            candidates: lasers,
+            candidates: c.topics_of(MessageKind::LaserScan),
         }),
     }
 }
@@ -233,7 +253,13 @@ pub fn read_bag(
         file: file.clone(),
         ..LogStats::default()
     };
-    let contents = collect(path, bag.scan_topic.as_deref(), opts.max_beams, opts.skip_bad_lines, &mut stats)?;
+    let contents = collect(
+        path,
+        bag.scan_topic.as_deref(),
+        opts.max_beams,
+        opts.skip_bad_lines,
+        &mut stats,
+    )?;
     let topic = scan_topic(&contents, bag, &file)?;
     let (odometry, odometry_name) = odometry_source(&contents, bag, &file)?;
     let messages: Vec<&ScanMessage> = contents.scans.get(&topic).into_iter().flatten().collect();
@@ -242,16 +268,19 @@ pub fn read_bag(
         .map(|m| frame_name(&m.msg.header.frame_id).to_string())
         .unwrap_or_default();
     let base = frame_name(&bag.base_frame);
-    let laser_pose = match bag.laser_pose {
-        Some(p) => p,
-        None if laser_frame == base || messages.is_empty() => Pose2::IDENTITY,
-        None => contents.tf.static_pose(base, &laser_frame).ok_or_else(|| RosError::NoLaserMount {
-            file: file.clone(),
-            base: base.to_string(),
-            laser: laser_frame.clone(),
-            found: contents.tf.edges_text(),
-        })?,
-    };
+    let laser_pose =
+        match bag.laser_pose {
+            Some(p) => p,
+            None if laser_frame == base || messages.is_empty() => Pose2::IDENTITY,
+            None => contents.tf.static_pose(base, &laser_frame).ok_or_else(|| {
+                RosError::NoLaserMount {
+                    file: file.clone(),
+                    base: base.to_string(),
+                    laser: laser_frame.clone(),
+                    found: contents.tf.edges_text(),
+                }
+            })?,
+        };
     let mut bag_stats = BagStats {
         format: contents.format,
         scan_topic: topic.clone(),

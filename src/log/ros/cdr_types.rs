@@ -222,6 +222,32 @@ pub fn transform(
     }
 }
 
+/// An odometry message: `child` at `pose` in `parent` at `stamp`, zero velocity and
+/// covariances.
+pub fn odometry(stamp: Time, parent: &str, child: &str, pose: crate::geometry::Pose2) -> Odometry {
+    let zero = Vector3 {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+    };
+    Odometry {
+        header: Header {
+            stamp,
+            frame_id: parent.to_string(),
+        },
+        child_frame_id: child.to_string(),
+        pose: PoseWithCovariance {
+            pose: pose3(pose),
+            covariance: Covariance([0.0; 36]),
+        },
+        twist: TwistWithCovariance {
+            linear: zero,
+            angular: zero,
+            covariance: Covariance([0.0; 36]),
+        },
+    }
+}
+
 /// `value` as CDR, little endian, with its encapsulation header.
 pub fn to_cdr<T: Serialize>(value: &T) -> Result<Vec<u8>, cdr::Error> {
     cdr::serialize::<_, _, cdr::CdrLe>(value, cdr::Infinite)

@@ -107,13 +107,15 @@ pub(crate) fn collect(
     let mut tf = TfTree::default();
     let mut visit = |m: BagMessage<'_>| -> Result<(), RosError> {
         let t_s = m.log_time_ns as f64 * 1e-9;
-        let summary = topics.entry(m.topic.to_string()).or_insert_with(|| TopicSummary {
-            topic: m.topic.to_string(),
-            type_name: normalized_type(m.type_name),
-            count: 0,
-            first_s: t_s,
-            last_s: t_s,
-        });
+        let summary = topics
+            .entry(m.topic.to_string())
+            .or_insert_with(|| TopicSummary {
+                topic: m.topic.to_string(),
+                type_name: normalized_type(m.type_name),
+                count: 0,
+                first_s: t_s,
+                last_s: t_s,
+            });
         summary.count += 1;
         summary.first_s = summary.first_s.min(t_s);
         summary.last_s = summary.last_s.max(t_s);
@@ -121,18 +123,21 @@ pub(crate) fn collect(
         let result: Result<(), WireError> = match MessageKind::of(m.type_name) {
             MessageKind::LaserScan if scan_topic.is_none_or(|t| t == m.topic) => {
                 decode_laser_scan(m.data, m.encoding, max_beams).map(|msg| {
-                    scans.entry(m.topic.to_string()).or_default().push(ScanMessage {
-                        index,
-                        log_time_ns: m.log_time_ns,
-                        msg,
-                    })
+                    scans
+                        .entry(m.topic.to_string())
+                        .or_default()
+                        .push(ScanMessage {
+                            index,
+                            log_time_ns: m.log_time_ns,
+                            msg,
+                        })
                 })
             }
             MessageKind::Odometry => decode_odometry(m.data, m.encoding).map(|o| {
                 let topic = odometry.entry(m.topic.to_string()).or_default();
-                topic.frames.get_or_insert_with(|| {
-                    (o.header.frame_id.clone(), o.child_frame_id.clone())
-                });
+                topic
+                    .frames
+                    .get_or_insert_with(|| (o.header.frame_id.clone(), o.child_frame_id.clone()));
                 topic.samples.push(OdomSample {
                     pose: o.pose,
                     time_s: o.header.stamp_s(),

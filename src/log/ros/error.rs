@@ -69,7 +69,9 @@ pub enum RosError {
         source: WireError,
     },
     /// A laser scan decodes but cannot be used (its geometry or stamp).
-    #[error("'{file}' topic {topic} message {index}: {problem}; skip such scans with --skip-bad-lines")]
+    #[error(
+        "'{file}' topic {topic} message {index}: {problem}; skip such scans with --skip-bad-lines"
+    )]
     BadScan {
         /// The file.
         file: String,
@@ -97,7 +99,9 @@ pub enum RosError {
         candidates: String,
     },
     /// A topic asked for is not in the bag.
-    #[error("'{file}' has no topic {topic} (given by {flag}); its {expected} topics: {candidates}")]
+    #[error(
+        "'{file}' has no topic {topic} (given by {flag}); its {expected} topics: {candidates}"
+    )]
     TopicNotFound {
         /// The file.
         file: String,

@@ -38,7 +38,11 @@ pub fn bag_info(path: &Path, max_beams: usize, skip_bad: bool) -> Result<BagInfo
     }
     for (topic, o) in &c.odometry {
         if let Some((f, child)) = &o.frames {
-            frames.insert(format!("{topic}: {} -> {}", frame_name(f), frame_name(child)));
+            frames.insert(format!(
+                "{topic}: {} -> {}",
+                frame_name(f),
+                frame_name(child)
+            ));
         }
     }
     Ok(BagInfo {
@@ -52,10 +56,24 @@ pub fn bag_info(path: &Path, max_beams: usize, skip_bad: bool) -> Result<BagInfo
 
 impl fmt::Display for BagInfo {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let first = self.topics.iter().map(|t| t.first_s).fold(f64::INFINITY, f64::min);
-        let last = self.topics.iter().map(|t| t.last_s).fold(f64::NEG_INFINITY, f64::max);
+        let first = self
+            .topics
+            .iter()
+            .map(|t| t.first_s)
+            .fold(f64::INFINITY, f64::min);
+        let last = self
+            .topics
+            .iter()
+            .map(|t| t.last_s)
+            .fold(f64::NEG_INFINITY, f64::max);
         let span = if first.is_finite() { last - first } else { 0.0 };
-        writeln!(f, "bag '{}': {}, {} topics, {span:.1} s", self.file, self.format.name(), self.topics.len())?;
+        writeln!(
+            f,
+            "bag '{}': {}, {} topics, {span:.1} s",
+            self.file,
+            self.format.name(),
+            self.topics.len()
+        )?;
         for t in &self.topics {
             writeln!(
                 f,
@@ -63,7 +81,13 @@ impl fmt::Display for BagInfo {
                 t.topic, t.type_name, t.count, t.first_s, t.last_s
             )?;
         }
-        let list = |v: &[String]| if v.is_empty() { "none".to_string() } else { v.join(", ") };
+        let list = |v: &[String]| {
+            if v.is_empty() {
+                "none".to_string()
+            } else {
+                v.join(", ")
+            }
+        };
         writeln!(f, "  transforms: {}", list(&self.transforms))?;
         write!(f, "  message frames: {}", list(&self.message_frames))
     }

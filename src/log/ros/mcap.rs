@@ -44,7 +44,8 @@ impl<'a> Body<'a> {
         self.bytes(2).map(|b| u16::from_le_bytes([b[0], b[1]]))
     }
     fn u32(&mut self) -> Option<u32> {
-        self.bytes(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        self.bytes(4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
     }
     fn u64(&mut self) -> Option<u64> {
         let b = self.bytes(8)?;
@@ -152,7 +153,9 @@ pub(crate) fn read_bytes(
                     parse(&mut body).ok_or_else(|| bad("message"))?;
                 n += 1;
                 let c = channels.get(&channel_id).ok_or_else(|| {
-                    corrupt(format!("message {n} is on channel {channel_id}, which was never declared"))
+                    corrupt(format!(
+                        "message {n} is on channel {channel_id}, which was never declared"
+                    ))
                 })?;
                 let encoding = match c.encoding {
                     Some(e) => e,

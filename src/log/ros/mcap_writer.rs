@@ -8,7 +8,7 @@
 //! sort by log time, and the scans must come in the order written). Ranges are written as `float32`; a reading with
 //! at most 7 significant digits reads back exactly (see `bag_scans`).
 
-use super::cdr_types::{self as t, to_cdr, Covariance, Time};
+use super::cdr_types::{self as t, to_cdr, Time};
 use crate::geometry::Pose2;
 use crate::log::record::Scan;
 use std::collections::BTreeMap;
@@ -22,12 +22,14 @@ const ODOM_FRAME: &str = "odom";
 const BASE_FRAME: &str = "base_link";
 const LASER_FRAME: &str = "laser";
 
-const SEP: &str = "\n================================================================================\n";
+const SEP: &str =
+    "\n================================================================================\n";
 const HEADER_DEF: &str = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id";
 const TIME_DEF: &str = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec";
 const VECTOR3_DEF: &str = "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z";
 const POINT_DEF: &str = "MSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z";
-const QUATERNION_DEF: &str = "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w";
+const QUATERNION_DEF: &str =
+    "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w";
 
 fn definition(parts: &[&str]) -> String {
     parts.join(SEP)
@@ -100,8 +102,11 @@ impl<W: Write + Seek> McapWriter<W> {
             .create(w)
             .map_err(io_error)?;
         let mut channel = |topic: &str, type_name: &str, def: String| -> io::Result<u16> {
-            let schema = w.add_schema(type_name, "ros2msg", def.as_bytes()).map_err(io_error)?;
-            w.add_channel(schema, topic, "cdr", &BTreeMap::new()).map_err(io_error)
+            let schema = w
+                .add_schema(type_name, "ros2msg", def.as_bytes())
+                .map_err(io_error)?;
+            w.add_channel(schema, topic, "cdr", &BTreeMap::new())
+                .map_err(io_error)
         };
         let tf = tf_message_def();
         let channels = [
@@ -127,13 +132,18 @@ impl<W: Write + Seek> McapWriter<W> {
             log_time: log_ns,
             publish_time: publish_ns,
         };
-        self.w.write_to_known_channel(&header, data).map_err(io_error)
+        self.w
+            .write_to_known_channel(&header, data)
+            .map_err(io_error)
     }
 
     /// Writes one scan with its odometry (and the mounting, if it is new).
     pub fn write_scan(&mut self, scan: &Scan) -> io::Result<()> {
         let stamp = Time::from_seconds(scan.timestamp_s).ok_or_else(|| {
-            invalid(format!("scan time {} s is not a ROS time", scan.timestamp_s))
+            invalid(format!(
+                "scan time {} s is not a ROS time",
+                scan.timestamp_s
+            ))
         })?;
         let log_ns = Time::from_seconds(scan.logger_timestamp_s)
             .map_or(stamp.as_nanos(), Time::as_nanos)
@@ -142,7 +152,12 @@ impl<W: Write + Seek> McapWriter<W> {
         let publish_ns = stamp.as_nanos();
         if self.mount != Some(scan.laser_offset) {
             let m = t::TfMessage {
-                transforms: vec![t::transform(stamp, BASE_FRAME, LASER_FRAME, scan.laser_offset)],
+                transforms: vec![t::transform(
+                    stamp,
+                    BASE_FRAME,
+                    LASER_FRAME,
+                    scan.laser_offset,
+                )],
             };
             self.put(3, log_ns, publish_ns, &to_cdr(&m).map_err(io_error)?)?;
             self.mount = Some(scan.laser_offset);
@@ -151,27 +166,7 @@ impl<W: Write + Seek> McapWriter<W> {
             transforms: vec![t::transform(stamp, ODOM_FRAME, BASE_FRAME, scan.odometry)],
         };
         self.put(2, log_ns, publish_ns, &to_cdr(&odom).map_err(io_error)?)?;
-        let zero = t::Vector3 {
-            x: 0.0,
-            y: 0.0,
-            z: 0.0,
-        };
-        let odometry = t::Odometry {
-            header: t::Header {
-                stamp,
-                frame_id: ODOM_FRAME.into(),
-            },
-            child_frame_id: BASE_FRAME.into(),
-            pose: t::PoseWithCovariance {
-                pose: t::pose3(scan.odometry),
-                covariance: Covariance([0.0; 36]),
-            },
-            twist: t::TwistWithCovariance {
-                linear: zero,
-                angular: zero,
-                covariance: Covariance([0.0; 36]),
-            },
-        };
+        let odometry = t::odometry(stamp, ODOM_FRAME, BASE_FRAME, scan.odometry);
         self.put(1, log_ns, publish_ns, &to_cdr(&odometry).map_err(io_error)?)?;
         let g = scan.geometry;
         let n = scan.ranges.len();

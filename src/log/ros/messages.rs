@@ -77,7 +77,12 @@ fn planar_pose(w: &mut Wire<'_>, what: [&'static str; 2]) -> Result<Pose2, WireE
     let x = w.f64(what[0])?;
     let y = w.f64(what[0])?;
     w.f64(what[0])?;
-    let (qx, qy, qz, qw) = (w.f64(what[1])?, w.f64(what[1])?, w.f64(what[1])?, w.f64(what[1])?);
+    let (qx, qy, qz, qw) = (
+        w.f64(what[1])?,
+        w.f64(what[1])?,
+        w.f64(what[1])?,
+        w.f64(what[1])?,
+    );
     Ok(Pose2::new(x, y, yaw_of_quaternion(qx, qy, qz, qw)))
 }
 

@@ -29,7 +29,13 @@ impl Ros1 {
     }
     fn pose(self, x: f64, y: f64, yaw: f64) -> Self {
         let q = t::Quaternion::from_yaw(yaw);
-        self.f64(x).f64(y).f64(0.0).f64(q.x).f64(q.y).f64(q.z).f64(q.w)
+        self.f64(x)
+            .f64(y)
+            .f64(0.0)
+            .f64(q.x)
+            .f64(q.y)
+            .f64(q.z)
+            .f64(q.w)
     }
 }
 
@@ -94,7 +100,16 @@ fn laser_scan_with_more_beams_than_the_limit_is_rejected_before_allocating() {
     let count_at = bytes.len() - 12;
     bytes[count_at..count_at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
     let err = decode_laser_scan(&bytes, Encoding::Ros1, 100_000).unwrap_err();
-    assert!(matches!(err, WireError::TooLong { field: "ranges", .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            WireError::TooLong {
+                field: "ranges",
+                ..
+            }
+        ),
+        "{err}"
+    );
     let three = ros1_scan(&[1.0, 2.0, 3.0]);
     let err = decode_laser_scan(&three, Encoding::Ros1, 2).unwrap_err();
     assert!(err.to_string().contains("ranges announces 3"), "{err}");
@@ -118,29 +133,13 @@ fn odometry_decodes_pose_and_frames_from_ros1_and_cdr() {
     let mut ros1 = ros1.0;
     ros1.extend(vec![0u8; (36 + 6 + 36) * 8]);
     let m = decode_odometry(&ros1, Encoding::Ros1).unwrap();
-    assert_eq!((m.header.frame_id.as_str(), m.child_frame_id.as_str()), ("odom", "base_link"));
+    assert_eq!(
+        (m.header.frame_id.as_str(), m.child_frame_id.as_str()),
+        ("odom", "base_link")
+    );
     assert!((m.pose.x - 1.0).abs() + (m.pose.y - 2.0).abs() + (m.pose.theta - 0.5).abs() < 1e-12);
-    let zero = t::Vector3 {
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-    };
-    let cdr = t::Odometry {
-        header: t::Header {
-            stamp: t::Time { sec: 5, nanosec: 0 },
-            frame_id: "odom".into(),
-        },
-        child_frame_id: "base_link".into(),
-        pose: t::PoseWithCovariance {
-            pose: t::pose3(Pose2::new(1.0, 2.0, 0.5)),
-            covariance: t::Covariance([0.0; 36]),
-        },
-        twist: t::TwistWithCovariance {
-            linear: zero,
-            angular: zero,
-            covariance: t::Covariance([0.0; 36]),
-        },
-    };
+    let stamp = t::Time { sec: 5, nanosec: 0 };
+    let cdr = t::odometry(stamp, "odom", "base_link", Pose2::new(1.0, 2.0, 0.5));
     let m2 = decode_odometry(&t::to_cdr(&cdr).unwrap(), Encoding::Cdr).unwrap();
     assert_eq!(m2, m);
     let err = decode_odometry(&ros1[..ros1.len() - 8], Encoding::Ros1).unwrap_err();
@@ -168,7 +167,10 @@ fn tf_message_decodes_every_transform_from_ros1_and_cdr() {
             t::transform(stamp, "base_link", "laser", Pose2::new(0.2, -0.1, 3.0)),
         ],
     };
-    assert_eq!(decode_tf_message(&t::to_cdr(&cdr).unwrap(), Encoding::Cdr).unwrap(), m);
+    assert_eq!(
+        decode_tf_message(&t::to_cdr(&cdr).unwrap(), Encoding::Cdr).unwrap(),
+        m
+    );
     // A count of a million transforms in 8 bytes is refused, not allocated.
     let err = decode_tf_message(&Ros1::default().u32(1_000_000).u32(0).0, Encoding::Ros1);
     assert!(matches!(err, Err(WireError::TooLong { .. })), "{err:?}");
@@ -176,9 +178,21 @@ fn tf_message_decodes_every_transform_from_ros1_and_cdr() {
 
 #[test]
 fn type_names_of_ros1_and_ros2_give_the_same_kind() {
-    assert_eq!(MessageKind::of("sensor_msgs/LaserScan"), MessageKind::LaserScan);
-    assert_eq!(MessageKind::of("sensor_msgs/msg/LaserScan"), MessageKind::LaserScan);
-    assert_eq!(MessageKind::of("nav_msgs/msg/Odometry"), MessageKind::Odometry);
-    assert_eq!(MessageKind::of("tf2_msgs/TFMessage"), MessageKind::TfMessage);
+    assert_eq!(
+        MessageKind::of("sensor_msgs/LaserScan"),
+        MessageKind::LaserScan
+    );
+    assert_eq!(
+        MessageKind::of("sensor_msgs/msg/LaserScan"),
+        MessageKind::LaserScan
+    );
+    assert_eq!(
+        MessageKind::of("nav_msgs/msg/Odometry"),
+        MessageKind::Odometry
+    );
+    assert_eq!(
+        MessageKind::of("tf2_msgs/TFMessage"),
+        MessageKind::TfMessage
+    );
     assert_eq!(MessageKind::of("std_msgs/msg/String"), MessageKind::Other);
 }

@@ -85,29 +85,45 @@ fn bag_directory(dir: &Path, name: &str) -> Result<(BagFormat, Vec<PathBuf>), Ro
         detail,
     };
     let text = std::fs::read_to_string(&meta).map_err(|source| RosError::Open {
-        file: format!("{} (a ROS 2 bag directory needs metadata.yaml)", meta.display()),
+        file: format!(
+            "{} (a ROS 2 bag directory needs metadata.yaml)",
+            meta.display()
+        ),
         source,
     })?;
     let docs = yaml_rust2::YamlLoader::load_from_str(&text).map_err(|e| bad(e.to_string()))?;
-    let info = &docs.first().ok_or_else(|| bad("it is empty".into()))?["rosbag2_bagfile_information"];
+    let info =
+        &docs.first().ok_or_else(|| bad("it is empty".into()))?["rosbag2_bagfile_information"];
     let storage = info["storage_identifier"]
         .as_str()
         .ok_or_else(|| bad("no rosbag2_bagfile_information.storage_identifier".into()))?;
     let format = match storage {
         "sqlite3" => BagFormat::Sqlite,
         "mcap" => BagFormat::Mcap,
-        other => return Err(bad(format!("storage '{other}'; gridslam reads sqlite3 and mcap"))),
+        other => {
+            return Err(bad(format!(
+                "storage '{other}'; gridslam reads sqlite3 and mcap"
+            )))
+        }
     };
     let files: Vec<PathBuf> = info["relative_file_paths"]
         .as_vec()
-        .map(|v| v.iter().filter_map(|f| f.as_str()).map(|f| dir.join(f)).collect())
+        .map(|v| {
+            v.iter()
+                .filter_map(|f| f.as_str())
+                .map(|f| dir.join(f))
+                .collect()
+        })
         .unwrap_or_default();
     if files.is_empty() {
         return Err(bad(format!(
             "no rosbag2_bagfile_information.relative_file_paths in the bag '{name}'"
         )));
     }
-    if info["compression_format"].as_str().is_some_and(|c| !c.is_empty()) {
+    if info["compression_format"]
+        .as_str()
+        .is_some_and(|c| !c.is_empty())
+    {
         return Err(bad(
             "the bag is compressed file by file (compression_format); decompress it with \
              `ros2 bag decompress` first"

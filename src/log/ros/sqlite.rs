@@ -30,7 +30,12 @@ pub(crate) fn read(
             .map_err(sql)?;
         let rows = q
             .query_map([], |r| {
-                Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?, r.get(2)?, r.get::<_, String>(3)?))
+                Ok((
+                    r.get::<_, i64>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get(2)?,
+                    r.get::<_, String>(3)?,
+                ))
             })
             .map_err(sql)?;
         for row in rows {
@@ -50,12 +55,17 @@ pub(crate) fn read(
     while let Some(row) = rows.next().map_err(sql)? {
         let topic_id: i64 = row.get(0).map_err(sql)?;
         let time: i64 = row.get(1).map_err(sql)?;
-        let data = row.get_ref(2).map_err(sql)?.as_blob().map_err(|e| sql(e.into()))?;
-        let (topic, type_name, encoding) = topics.get(&topic_id).ok_or_else(|| RosError::Corrupt {
-            file: file.to_string(),
-            format: "SQLite bag",
-            detail: format!("a message of topic id {topic_id}, which the topics table lacks"),
-        })?;
+        let data = row
+            .get_ref(2)
+            .map_err(sql)?
+            .as_blob()
+            .map_err(|e| sql(e.into()))?;
+        let (topic, type_name, encoding) =
+            topics.get(&topic_id).ok_or_else(|| RosError::Corrupt {
+                file: file.to_string(),
+                format: "SQLite bag",
+                detail: format!("a message of topic id {topic_id}, which the topics table lacks"),
+            })?;
         visit(BagMessage {
             topic,
             type_name,

@@ -40,7 +40,9 @@ impl TfTree {
     /// The samples of the `/tf` edge `parent -> child`, if the bag has it.
     pub fn series(&self, parent: &str, child: &str) -> Option<OdometrySeries> {
         let key = (parent.to_string(), child.to_string());
-        self.dynamic.get(&key).map(|s| OdometrySeries::new(s.clone()))
+        self.dynamic
+            .get(&key)
+            .map(|s| OdometrySeries::new(s.clone()))
     }
 
     /// The pose of `to` in `from` through `/tf_static` edges (either direction), if connected.
@@ -76,7 +78,11 @@ impl TfTree {
             .iter()
             .map(|((p, c), s)| format!("{p} -> {c} (/tf, {})", s.len()))
             .collect();
-        out.extend(self.statics.keys().map(|(p, c)| format!("{p} -> {c} (/tf_static)")));
+        out.extend(
+            self.statics
+                .keys()
+                .map(|(p, c)| format!("{p} -> {c} (/tf_static)")),
+        );
         out
     }
 
@@ -111,19 +117,31 @@ mod tests {
     #[test]
     fn laser_mount_is_composed_over_static_frames_in_either_direction() {
         let mut tf = TfTree::default();
-        tf.add(t("/base_link", "mount", Pose2::new(0.1, 0.0, 0.0), 0.0), true);
+        tf.add(
+            t("/base_link", "mount", Pose2::new(0.1, 0.0, 0.0), 0.0),
+            true,
+        );
         // Stored child -> parent: the tree walks it backwards.
         tf.add(t("laser", "mount", Pose2::new(0.0, -0.2, 0.0), 0.0), true);
         let p = tf.static_pose("base_link", "laser").unwrap();
-        assert!((p.x - 0.1).abs() < 1e-12 && (p.y - 0.2).abs() < 1e-12, "{p:?}");
+        assert!(
+            (p.x - 0.1).abs() < 1e-12 && (p.y - 0.2).abs() < 1e-12,
+            "{p:?}"
+        );
         assert!(tf.static_pose("base_link", "camera").is_none());
     }
 
     #[test]
     fn odometry_edge_keeps_its_samples_over_time() {
         let mut tf = TfTree::default();
-        tf.add(t("odom", "base_link", Pose2::new(0.0, 0.0, 0.0), 1.0), false);
-        tf.add(t("odom", "base_link", Pose2::new(1.0, 0.0, 0.0), 2.0), false);
+        tf.add(
+            t("odom", "base_link", Pose2::new(0.0, 0.0, 0.0), 1.0),
+            false,
+        );
+        tf.add(
+            t("odom", "base_link", Pose2::new(1.0, 0.0, 0.0), 2.0),
+            false,
+        );
         let s = tf.series("odom", "base_link").unwrap();
         assert_eq!(s.len(), 2);
         assert!((s.at(1.5, 1.0).unwrap().x - 0.5).abs() < 1e-12);

@@ -160,7 +160,12 @@ impl<'a> Wire<'a> {
     }
 
     /// An array count, checked against the bytes left (`elem` bytes each) and `limit`.
-    pub fn count(&mut self, elem: usize, limit: u64, field: &'static str) -> Result<usize, WireError> {
+    pub fn count(
+        &mut self,
+        elem: usize,
+        limit: u64,
+        field: &'static str,
+    ) -> Result<usize, WireError> {
         let n = u64::from(self.u32(field)?);
         let left = (self.data.len() - self.pos) as u64 / elem.max(1) as u64;
         let max = left.min(limit);
