@@ -18,8 +18,10 @@ fn data(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn read(path: &Path, bag: &BagOptions) -> Result<Vec<Scan>, LogError> {
-    read_log(path, &ReaderOptions::default(), bag).map(|(s, _, _)| s)
+fn read(path: &Path, bag: &BagOptions) -> Result<Vec<Scan>, Box<LogError>> {
+    read_log(path, &ReaderOptions::default(), bag)
+        .map(|(s, _, _)| s)
+        .map_err(Box::new)
 }
 
 fn read_ok(path: &Path, bag: &BagOptions) -> Vec<Scan> {
@@ -248,12 +250,13 @@ fn carmen_to_mcap_to_carmen_keeps_every_range_and_pose() {
     // ... and back to CARMEN, bit for bit what the bag gave.
     let clf = dir.path().join("office.clf");
     let mut text = Vec::new();
-    let mut w = gridslam::log::CarmenWriter::new(&mut text);
-    w.write_header().unwrap();
-    for s in &bag {
-        w.write_scan(s).unwrap();
+    {
+        let mut w = gridslam::log::CarmenWriter::new(&mut text);
+        w.write_header().unwrap();
+        for s in &bag {
+            w.write_scan(s).unwrap();
+        }
     }
-    drop(w);
     std::fs::write(&clf, text).unwrap();
     let (back, _, _) = read_all(&clf, &ReaderOptions::default()).unwrap();
     assert_same_scans(&back, &bag, 1e-12, "CARMEN from MCAP");
@@ -460,6 +463,6 @@ fn a_file_that_is_no_bag_or_log_is_not_taken_for_one() {
     );
     assert!(matches!(
         read(&d, &BagOptions::default()),
-        Err(LogError::Ros(RosError::Metadata { .. }))
+        Err(e) if matches!(&*e, LogError::Ros(r) if matches!(**r, RosError::Metadata { .. }))
     ));
 }

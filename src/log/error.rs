@@ -70,9 +70,9 @@ pub enum LogError {
         problem: LineProblem,
     },
 
-    /// A ROS bag could not be read.
+    /// A ROS bag could not be read (boxed: it is large, and rare).
     #[error(transparent)]
-    Ros(#[from] super::ros::RosError),
+    Ros(Box<super::ros::RosError>),
 
     /// The log holds no laser scan at all (from [`crate::log::read_all`]).
     #[error(
@@ -83,6 +83,12 @@ pub enum LogError {
         /// The file, as given.
         file: String,
     },
+}
+
+impl From<super::ros::RosError> for LogError {
+    fn from(e: super::ros::RosError) -> Self {
+        LogError::Ros(Box::new(e))
+    }
 }
 
 impl LogError {
