@@ -1206,3 +1206,26 @@ fn fuzz_bag_readers_find_no_panic_hang_or_runaway_allocation() {
     });
     assert!(count > 0);
 }
+
+#[test]
+fn mcap_inputs_the_fuzzer_found_are_errors_not_gigabytes_or_panics() {
+    // Regressions: a 6 kB MCAP whose record announced a string of ~1.5 GB (the mcap crate's
+    // parser allocated it), and one whose uncompressed chunk held a record running past the
+    // chunk (the crate's reader underflowed a counter and panicked in a debug build).
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz_regressions");
+    for name in [
+        "mcap_huge_string_length.mcap",
+        "mcap_record_past_its_chunk.mcap",
+    ] {
+        let bytes = std::fs::read(dir.join(name)).unwrap();
+        let (result, peak) = with_peak(|| check_bag_input(&bytes));
+        result.unwrap();
+        assert!(peak < MAX_PEAK_BYTES, "{name}: {} MiB", peak >> 20);
+        let err = read_log(
+            &dir.join(name),
+            &ReaderOptions::default(),
+            &BagOptions::default(),
+        );
+        assert!(err.is_err(), "{name} read as a bag");
+    }
+}

@@ -18,7 +18,9 @@ use std::path::Path;
 /// First bytes of an MCAP file.
 pub const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
+const OP_FOOTER: u8 = 0x02;
 const OP_SCHEMA: u8 = 0x03;
+const OP_CHUNK: u8 = 0x06;
 const OP_CHANNEL: u8 = 0x04;
 const OP_MESSAGE: u8 = 0x05;
 
@@ -71,6 +73,60 @@ struct Channel {
     encoding_name: String,
 }
 
+/// Checks that the records inside every uncompressed chunk end inside it (the crate's reader
+/// underflows a counter on one that does not, found by the fuzz harness). Records that run
+/// past the file are left to the crate, which reports them.
+fn check_uncompressed_chunks(bytes: &[u8]) -> Result<(), String> {
+    let u64_at = |b: &[u8], at: usize| -> Option<u64> {
+        let s = b.get(at..at.checked_add(8)?)?;
+        let mut a = [0u8; 8];
+        a.copy_from_slice(s);
+        Some(u64::from_le_bytes(a))
+    };
+    let mut pos = MAGIC.len();
+    while let (Some(&op), Some(len)) = (bytes.get(pos), u64_at(bytes, pos + 1)) {
+        let start = pos + 9;
+        let Some(body) = usize::try_from(len)
+            .ok()
+            .and_then(|l| start.checked_add(l))
+            .and_then(|end| bytes.get(start..end))
+        else {
+            return Ok(());
+        };
+        if op == OP_FOOTER {
+            return Ok(());
+        }
+        if op == OP_CHUNK {
+            let bad = |what: &str| format!("the chunk at byte {pos} {what}");
+            let mut b = Body {
+                data: body,
+                pos: 28,
+            };
+            let compression = b.u32().and_then(|n| b.bytes(n as usize));
+            let records = b.u64().and_then(|n| b.bytes(usize::try_from(n).ok()?));
+            let (Some(compression), Some(records)) = (compression, records) else {
+                return Err(bad("has a header longer than itself"));
+            };
+            if compression.is_empty() {
+                let mut at = 0usize;
+                while at < records.len() {
+                    let inner = u64_at(records, at + 1)
+                        .and_then(|l| usize::try_from(l).ok())
+                        .and_then(|l| (at + 9).checked_add(l))
+                        .filter(|&end| end <= records.len());
+                    at = inner.ok_or_else(|| {
+                        bad(&format!(
+                            "holds a record at offset {at} that runs past the chunk"
+                        ))
+                    })?;
+                }
+            }
+        }
+        pos = start + body.len();
+    }
+    Ok(())
+}
+
 /// Calls `visit` with every message of the MCAP file at `path`, in file order.
 pub(crate) fn read(
     path: &Path,
@@ -95,6 +151,7 @@ pub(crate) fn read_bytes(
         format: "MCAP",
         detail,
     };
+    check_uncompressed_chunks(bytes).map_err(corrupt)?;
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default().with_record_length_limit(record_length_limit(bytes.len())),
     );
