@@ -23,6 +23,22 @@ pub(crate) fn read(
         source,
     };
     let db = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY).map_err(sql)?;
+    // A file cut off short of its last pages may still answer queries that do not touch them.
+    let pages: i64 = db
+        .query_row("PRAGMA page_count", [], |r| r.get(0))
+        .map_err(sql)?;
+    let page_size: i64 = db
+        .query_row("PRAGMA page_size", [], |r| r.get(0))
+        .map_err(sql)?;
+    let len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    let want = u64::try_from(pages.saturating_mul(page_size)).unwrap_or(0);
+    if len < want {
+        return Err(RosError::Corrupt {
+            file: file.to_string(),
+            format: "SQLite bag",
+            detail: format!("its header says {want} bytes but the file has {len}: it was cut off"),
+        });
+    }
     let mut topics: HashMap<i64, (String, String, Encoding)> = HashMap::new();
     {
         let mut q = db
