@@ -1,9 +1,11 @@
 //! The whole mapping job on a sequence of scans: run the particle filter, give every scan
-//! a pose, refine the poses against the final map, and render the final map.
+//! a pose, refine the poses against the final map, render the final map, and check every
+//! scan against it ([`crate::check`]).
 
+use crate::check::{check_map, CheckError, CheckReport};
 use crate::export::StampedPose;
 use crate::filter::{Mapper, MapperConfig, MapperError, StepStats};
-use crate::geometry::Pose2;
+use crate::geometry::{wrap_angle, Pose2};
 use crate::grid::TiledGrid;
 use crate::log::Scan;
 use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
@@ -21,6 +23,9 @@ pub enum SlamError {
     /// Rendering failed.
     #[error(transparent)]
     Render(#[from] RenderError),
+    /// The map check failed.
+    #[error(transparent)]
+    Check(#[from] CheckError),
     /// No scans were given.
     #[error("no scans to map")]
     NoScans,
@@ -42,6 +47,8 @@ pub struct SlamOutput {
     pub map: TiledGrid,
     /// Odometry steps replaced by no motion.
     pub odometry_glitches: usize,
+    /// Every scan checked against `map` (`None` when the check is off).
+    pub check: Option<CheckReport>,
     /// Where the time went.
     pub timings: Timings,
 }
@@ -80,13 +87,26 @@ pub struct Timings {
     pub refine_s: f64,
     /// Rendering the final map.
     pub render_s: f64,
+    /// Checking every scan against the final map.
+    pub check_s: f64,
 }
 
-/// Pose of every scan from the processed poses: a processed scan gets its pose, a skipped
-/// one the last processed pose composed with the odometry since then (GMapping's
-/// behaviour).
-pub fn poses_from_odometry(scans: &[Scan], processed: &[(usize, Pose2)]) -> Vec<Pose2> {
-    let mut out = Vec::with_capacity(scans.len());
+/// Pose of every scan from the processed poses, two ways. A processed scan gets its pose
+/// in both. A skipped scan after processed scan `j` gets
+/// - (first) `j`'s pose composed with the odometry since `j` (GMapping's behaviour), and
+/// - (second) that plus the share `(k - j) / (n - j)` of the correction the filter applied
+///   at the next processed scan `n` (the difference between `n`'s pose and where the
+///   odometry from `j` put it).
+///
+/// When the odometry drifted or reversed between `j` and `n`, the second follows the
+/// scans; when it jumped once, the first is right up to the jump. The refinement tries
+/// both. Scans after the last processed one follow the odometry in both.
+pub fn poses_from_odometry(
+    scans: &[Scan],
+    processed: &[(usize, Pose2)],
+) -> (Vec<Pose2>, Vec<Pose2>) {
+    let mut by_odometry = Vec::with_capacity(scans.len());
+    let mut interpolated = Vec::with_capacity(scans.len());
     let mut next = 0;
     let mut anchor: Option<(usize, Pose2)> = None;
     for (k, scan) in scans.iter().enumerate() {
@@ -94,31 +114,81 @@ pub fn poses_from_odometry(scans: &[Scan], processed: &[(usize, Pose2)]) -> Vec<
             anchor = Some(processed[next]);
             next += 1;
         }
-        let pose = match anchor {
-            Some((j, p)) => p.compose(scans[j].odometry.between(scan.odometry)),
-            None => scan.odometry,
+        let (odo, interp) = match anchor {
+            Some((j, p)) => {
+                let odo = p.compose(scans[j].odometry.between(scan.odometry));
+                let interp = match processed.get(next) {
+                    Some(&(n, pn)) if k > j => {
+                        let predicted = p.compose(scans[j].odometry.between(scans[n].odometry));
+                        let share = (k - j) as f64 / (n - j) as f64;
+                        Pose2::new(
+                            odo.x + share * (pn.x - predicted.x),
+                            odo.y + share * (pn.y - predicted.y),
+                            odo.theta + share * wrap_angle(pn.theta - predicted.theta),
+                        )
+                    }
+                    _ => odo,
+                };
+                (odo, interp)
+            }
+            None => (scan.odometry, scan.odometry),
         };
-        out.push(pose);
+        by_odometry.push(odo);
+        interpolated.push(interp);
     }
-    out
+    (by_odometry, interpolated)
 }
 
-/// Matches every scan against `grid`'s likelihood field, starting at `poses[i]`.
+/// Starting points closer than this (metres, radians) are climbed from once.
+const SAME_START: (f64, f64) = (0.02, 0.01);
+
+/// Matches every scan against `grid`'s likelihood field, starting at `poses[i]`; where
+/// `alternatives[i]` is a different start (see [`poses_from_odometry`]), from both, keeping
+/// the better match.
 pub fn refine_poses(
     scans: &[Scan],
     poses: &[Pose2],
+    alternatives: &[Pose2],
     grid: &TiledGrid,
     cfg: &MapperConfig,
 ) -> Vec<Pose2> {
     let field = LikelihoodField::from_grid(grid, &cfg.field);
     scans
         .par_iter()
-        .zip(poses.par_iter())
-        .map(|(scan, &start)| {
+        .zip(poses.par_iter().zip(alternatives.par_iter()))
+        .map(|(scan, (&start, &alt))| {
             let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
-            hill_climb(&field, start, &prepared.hits, &cfg.matcher).pose
+            let m = hill_climb(&field, start, &prepared.hits, &cfg.matcher);
+            let d = start.between(alt);
+            if d.translation_norm() < SAME_START.0 && d.theta.abs() < SAME_START.1 {
+                return m.pose;
+            }
+            let a = hill_climb(&field, alt, &prepared.hits, &cfg.matcher);
+            if a.score > m.score {
+                a.pose
+            } else {
+                m.pose
+            }
         })
         .collect()
+}
+
+/// The check of a given trajectory (another run's, another mapper's): the map `poses`
+/// imply, rendered as [`map_scans`] renders its final map, and every scan checked
+/// against it.
+pub fn check_trajectory(
+    scans: &[Scan],
+    poses: &[Pose2],
+    cfg: &MapperConfig,
+    map_resolution_m: f64,
+) -> Result<(TiledGrid, CheckReport), SlamError> {
+    let map = render_map(
+        scans,
+        poses,
+        &RenderConfig::of_mapper(cfg, map_resolution_m),
+    )?;
+    let report = check_map(scans, poses, &map, cfg.max_usable_range_m, &cfg.check)?;
+    Ok((map, report))
 }
 
 /// Runs the mapper over `scans` and produces a pose for every scan and the final map at
@@ -163,15 +233,10 @@ pub fn map_scans_cancellable(
     let odometry_glitches = mapper.odometry_glitches();
     let best = mapper.into_best().ok_or(SlamError::NoScans)?;
     let processed = best.trajectory.to_vec();
-    let mut poses = poses_from_odometry(scans, &processed);
+    let (by_odometry, mut poses) = poses_from_odometry(scans, &processed);
     timings.filter_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let render_cfg = |resolution_m| RenderConfig {
-        resolution_m,
-        max_usable_range_m: cfg.max_usable_range_m,
-        sensor: cfg.sensor,
-        limits: cfg.limits,
-    };
+    let render_cfg = |resolution_m| RenderConfig::of_mapper(cfg, resolution_m);
     if cfg.refine.enabled {
         let mut grid = best.grid;
         for pass in 0..cfg.refine.passes.max(1) {
@@ -181,14 +246,25 @@ pub fn map_scans_cancellable(
             if pass > 0 {
                 grid = render_map(scans, &poses, &render_cfg(cfg.resolution_m))?;
             }
-            poses = refine_poses(scans, &poses, &grid, cfg);
+            // The first pass also tries the odometry-only starts; later passes start from
+            // the refined poses alone.
+            let alternatives = if pass == 0 { &by_odometry } else { &poses };
+            poses = refine_poses(scans, &poses, alternatives, &grid, cfg);
         }
     }
     timings.refine_s = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
     let map = render_map(scans, &poses, &render_cfg(map_resolution_m))?;
     timings.render_s = t2.elapsed().as_secs_f64();
+    let t3 = Instant::now();
+    let check = cfg
+        .check
+        .enabled
+        .then(|| check_map(scans, &poses, &map, cfg.max_usable_range_m, &cfg.check))
+        .transpose()?;
+    timings.check_s = t3.elapsed().as_secs_f64();
     Ok(SlamOutput {
+        check,
         timings,
         poses,
         processed,

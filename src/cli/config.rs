@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use gridslam::filter::MapperConfig;
+use gridslam::filter::{MapperConfig, ProposalKind, WideSearchMode};
 use std::path::PathBuf;
 
 /// The filter's parameters as flags. Each overrides the config file's value.
@@ -60,9 +60,69 @@ pub struct FilterFlags {
     /// Sigma of the likelihood field, metres [GMapping: sigma] (default 0.1).
     #[arg(long, value_name = "M")]
     pub field_sigma: Option<f64>,
+    /// Proposal: `gmapping` (the matcher's mode, GMapping's code) or `gaussian` (the
+    /// paper's Gaussian around it, weighted by eta) (default gmapping).
+    #[arg(long, value_name = "KIND", value_parser = ["gmapping", "gaussian"])]
+    pub proposal: Option<String>,
+    /// Temperature of the Gaussian proposal's likelihood (default 3).
+    #[arg(long, value_name = "T")]
+    pub gaussian_temperature: Option<f64>,
+    /// Wide-window search when the odometry is wrong: `off`, `auto` (when the local match
+    /// is poor against the recent ones) or `always` (default auto).
+    #[arg(long, value_name = "MODE", value_parser = ["off", "auto", "always"])]
+    pub wide_search: Option<String>,
+    /// Wide search: smallest half-width of the window in x and y, metres (default 1.0).
+    #[arg(long, value_name = "M")]
+    pub wide_window: Option<f64>,
+    /// Wide search: the window is at least this times the odometry path since the last
+    /// processed scan (default 2).
+    #[arg(long, value_name = "FACTOR")]
+    pub wide_step_factor: Option<f64>,
+    /// Wide search: half-width of the window in heading, radians (default 0.6).
+    #[arg(long, value_name = "RAD")]
+    pub wide_angle: Option<f64>,
+    /// Wide search: only endpoints this close take part, metres (default 20).
+    #[arg(long, value_name = "M")]
+    pub wide_max_range: Option<f64>,
+    /// Wide search runs when the local agreement < this × the recent median (default 0.7).
+    #[arg(long, value_name = "RATIO")]
+    pub wide_trigger: Option<f64>,
+    /// Wide match taken when its agreement >= this × the recent median (default 0.95) ...
+    #[arg(long, value_name = "RATIO")]
+    pub wide_accept: Option<f64>,
+    /// ... and exceeds the local agreement by this (default 0.2).
+    #[arg(long, value_name = "GAIN")]
+    pub wide_min_gain: Option<f64>,
+    /// Share of the particles that take the wide match (default 0.5).
+    #[arg(long, value_name = "FRACTION")]
+    pub wide_share: Option<f64>,
     /// Do not refine every scan's pose against the final map (GMapping's behaviour).
     #[arg(long)]
     pub no_refine: bool,
+    /// Do not check every scan against the final map.
+    #[arg(long)]
+    pub no_check: bool,
+    /// Map check: an endpoint agrees within this distance of a wall, metres (default 0.1).
+    #[arg(long, value_name = "M")]
+    pub check_tolerance: Option<f64>,
+    /// Map check: scans in the running median of each scan's agreement (default 9).
+    #[arg(long, value_name = "SCANS")]
+    pub check_window: Option<usize>,
+    /// Map check: a ray sees through a wall farther than this before its end, m (default 0.3).
+    #[arg(long, value_name = "M")]
+    pub check_margin: Option<f64>,
+    /// Map check: a cell is a wall above this occupancy probability (default 0.95).
+    #[arg(long, value_name = "P")]
+    pub check_wall_probability: Option<f64>,
+    /// Map check: a scan is low below (1 - this) × the run's median agreement (default 0.5).
+    #[arg(long, value_name = "SHARE")]
+    pub check_drop: Option<f64>,
+    /// Map check: a stretch has at least this many low scans (default 5).
+    #[arg(long, value_name = "SCANS")]
+    pub check_min_scans: Option<usize>,
+    /// Map check: low scans at most this many scans apart form one stretch (default 10).
+    #[arg(long, value_name = "SCANS")]
+    pub check_merge_gap: Option<usize>,
     /// Largest map side, metres (default 2000): a bound against garbage poses.
     #[arg(long, value_name = "M")]
     pub max_extent: Option<f64>,
@@ -101,6 +161,22 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("matcher.minimum_score", "--minimum-score"),
     ("matcher.beam_skip", "--beam-skip"),
     ("field.sigma_m", "--field-sigma"),
+    ("gaussian.temperature", "--gaussian-temperature"),
+    ("wide.linear_window_m", "--wide-window"),
+    ("wide.step_factor", "--wide-step-factor"),
+    ("wide.angular_window_rad", "--wide-angle"),
+    ("wide.max_range_m", "--wide-max-range"),
+    ("wide.trigger_ratio", "--wide-trigger"),
+    ("wide.accept_ratio", "--wide-accept"),
+    ("wide.min_gain", "--wide-min-gain"),
+    ("wide.mixture_share", "--wide-share"),
+    ("check.endpoint_tolerance_m", "--check-tolerance"),
+    ("check.window_scans", "--check-window"),
+    ("check.see_through_margin_m", "--check-margin"),
+    ("check.wall_probability", "--check-wall-probability"),
+    ("check.relative_drop", "--check-drop"),
+    ("check.min_scans", "--check-min-scans"),
+    ("check.merge_gap_scans", "--check-merge-gap"),
     ("limits.max_extent_m", "--max-extent"),
     ("limits.max_map_memory_mib", "--max-map-memory"),
 ];
@@ -150,9 +226,39 @@ impl FilterFlags {
         set!(self.field_sigma, cfg.field.sigma_m);
         set!(self.max_extent, cfg.limits.max_extent_m);
         set!(self.max_map_memory, cfg.limits.max_map_memory_mib);
+        set!(self.gaussian_temperature, cfg.gaussian.temperature);
+        set!(self.wide_window, cfg.wide.linear_window_m);
+        set!(self.wide_step_factor, cfg.wide.step_factor);
+        set!(self.wide_angle, cfg.wide.angular_window_rad);
+        set!(self.wide_max_range, cfg.wide.max_range_m);
+        set!(self.wide_trigger, cfg.wide.trigger_ratio);
+        set!(self.wide_accept, cfg.wide.accept_ratio);
+        set!(self.wide_min_gain, cfg.wide.min_gain);
+        set!(self.wide_share, cfg.wide.mixture_share);
+        match self.proposal.as_deref() {
+            Some("gaussian") => cfg.proposal = ProposalKind::Gaussian,
+            Some(_) => cfg.proposal = ProposalKind::Gmapping,
+            None => {}
+        }
+        match self.wide_search.as_deref() {
+            Some("off") => cfg.wide.mode = WideSearchMode::Off,
+            Some("always") => cfg.wide.mode = WideSearchMode::Always,
+            Some(_) => cfg.wide.mode = WideSearchMode::Auto,
+            None => {}
+        }
         if self.no_refine {
             cfg.refine.enabled = false;
         }
+        if self.no_check {
+            cfg.check.enabled = false;
+        }
+        set!(self.check_tolerance, cfg.check.endpoint_tolerance_m);
+        set!(self.check_window, cfg.check.window_scans);
+        set!(self.check_margin, cfg.check.see_through_margin_m);
+        set!(self.check_wall_probability, cfg.check.wall_probability);
+        set!(self.check_drop, cfg.check.relative_drop);
+        set!(self.check_min_scans, cfg.check.min_scans);
+        set!(self.check_merge_gap, cfg.check.merge_gap_scans);
         if let Err(e) = cfg.validate() {
             let msg = e.0;
             let hint = FLAG_OF_KEY

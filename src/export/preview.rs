@@ -2,7 +2,9 @@
 //!
 //! Same orientation as the PGM (top row = largest y). Free cells are near-white, occupied
 //! black, unknown grey (the PGM's grey levels); the trajectory is a blue polyline with a green
-//! square at the start and a red one at the end. The map's yaw is ignored (gridslam writes 0).
+//! square at the start and a red one at the end. Stretches of the trajectory the map check
+//! found disagreeing with the map are drawn in magenta, three pixels wide. The map's yaw is
+//! ignored (gridslam writes 0).
 
 use super::atomic::write_bytes_atomically;
 use super::error::ExportError;
@@ -19,6 +21,8 @@ pub const OCCUPIED_RGB: [u8; 3] = [0, 0, 0];
 pub const UNKNOWN_RGB: [u8; 3] = [205, 205, 205];
 /// Colour of the trajectory line.
 pub const TRAJECTORY_RGB: [u8; 3] = [20, 90, 255];
+/// Colour of the trajectory where the map check found it disagreeing with the map.
+pub const DISAGREE_RGB: [u8; 3] = [230, 0, 200];
 /// Colour of the start marker.
 pub const START_RGB: [u8; 3] = [0, 190, 0];
 /// Colour of the end marker.
@@ -38,7 +42,20 @@ pub fn save_preview(
     path: &Path,
     scale: u32,
 ) -> Result<(), ExportError> {
-    let canvas = render(image, trajectory, scale, path)?;
+    save_preview_marked(image, trajectory, &[], path, scale)
+}
+
+/// [`save_preview`] with the trajectory's poses in `marked` (ranges of pose indices, e.g.
+/// the stretches the map check found disagreeing) drawn in [`DISAGREE_RGB`], three pixels
+/// wide.
+pub fn save_preview_marked(
+    image: &OccupancyImage,
+    trajectory: &[Pose2],
+    marked: &[std::ops::Range<usize>],
+    path: &Path,
+    scale: u32,
+) -> Result<(), ExportError> {
+    let canvas = render(image, trajectory, marked, scale, path)?;
     let mut png = Vec::new();
     image::codecs::png::PngEncoder::new(&mut png)
         .write_image(
@@ -103,6 +120,7 @@ impl Canvas {
 fn render(
     image: &OccupancyImage,
     trajectory: &[Pose2],
+    marked: &[std::ops::Range<usize>],
     scale: u32,
     path: &Path,
 ) -> Result<Canvas, ExportError> {
@@ -196,6 +214,22 @@ fn render(
             canvas.line(pixel(a), pixel(b), TRAJECTORY_RGB);
         }
     }
+    for range in marked {
+        let Some(poses) = trajectory.get(range.start..range.end.min(trajectory.len())) else {
+            continue;
+        };
+        for pair in poses.windows(2) {
+            let (Some(a), Some(b)) = (to_canvas(&pair[0]), to_canvas(&pair[1])) else {
+                continue;
+            };
+            if let Some((a, b)) = clip(a, b, w_f, h_f) {
+                let ((ax, ay), (bx, by)) = (pixel(a), pixel(b));
+                for (dx, dy) in [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)] {
+                    canvas.line((ax + dx, ay + dy), (bx + dx, by + dy), DISAGREE_RGB);
+                }
+            }
+        }
+    }
     let half = i64::from(scale.max(2));
     let inside = |(u, v): (f64, f64)| (0.0..w_f).contains(&u) && (0.0..h_f).contains(&v);
     let first = trajectory.iter().find_map(to_canvas);
@@ -275,17 +309,37 @@ mod tests {
         assert_eq!(img.get_pixel(0, 0).0, FREE_RGB);
     }
 
+    /// A four-pose trajectory across [`map`].
+    fn four_poses() -> [Pose2; 4] {
+        [
+            Pose2::new(-0.5, -1.5, 0.0),
+            Pose2::new(1.6, -1.2, 0.3),
+            Pose2::new(1.7, 0.9, 1.0),
+            Pose2::new(3.2, 0.7, 2.0),
+        ]
+    }
+
+    #[test]
+    fn marked_stretches_are_drawn_in_the_disagreement_colour() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("map.png");
+        let m = map();
+        let traj = four_poses();
+        save_preview_marked(&m, &traj, &[1..3, 7..9], &path, 4).unwrap();
+        let img = load(&path);
+        // Segment 1-2 is marked, segment 0-1 is not; a range past the end is ignored.
+        let (x, y) = px(&m, 1.65, -0.15, 4);
+        assert_eq!(img.get_pixel(x, y).0, DISAGREE_RGB);
+        let (x, y) = px(&m, 0.55, -1.35, 4);
+        assert_eq!(img.get_pixel(x, y).0, TRAJECTORY_RGB);
+    }
+
     #[test]
     fn trajectory_is_drawn_with_markers_at_its_ends() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("map.png");
         let m = map();
-        let traj = [
-            Pose2::new(-0.5, -1.5, 0.0),
-            Pose2::new(1.6, -1.2, 0.3),
-            Pose2::new(1.7, 0.9, 1.0),
-            Pose2::new(3.2, 0.7, 2.0),
-        ];
+        let traj = four_poses();
         save_preview(&m, &traj, &path, 1).unwrap();
         let img = load(&path);
         for p in &traj[1..3] {

@@ -226,7 +226,7 @@ pub fn hill_climb(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::super::likelihood_field::FieldConfig;
     use super::*;
     use crate::geometry::Point2;
@@ -234,7 +234,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     /// A room with a few features: walls of a 6 m × 4 m box, a pillar and a niche.
-    fn room() -> (TiledGrid, Vec<[f32; 2]>) {
+    pub(crate) fn room() -> (TiledGrid, Vec<[f32; 2]>) {
         let geo = GridGeometry::new(0.05).unwrap();
         let mut g = TiledGrid::new(geo, &LogOddsConfig::default(), MapLimits::default());
         let mut pts = Vec::new();
