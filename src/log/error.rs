@@ -70,6 +70,10 @@ pub enum LogError {
         problem: LineProblem,
     },
 
+    /// A ROS bag could not be read (boxed: it is large, and rare).
+    #[error(transparent)]
+    Ros(Box<super::ros::RosError>),
+
     /// The log holds no laser scan at all (from [`crate::log::read_all`]).
     #[error(
         "no laser scans found in '{file}', expected FLASER/ROBOTLASER1/RAWLASER lines \
@@ -81,13 +85,19 @@ pub enum LogError {
     },
 }
 
+impl From<super::ros::RosError> for LogError {
+    fn from(e: super::ros::RosError) -> Self {
+        LogError::Ros(Box::new(e))
+    }
+}
+
 impl LogError {
     /// The 1-based line the error refers to, if it refers to one line.
     pub fn line(&self) -> Option<u64> {
         match self {
             LogError::BadLine { line, .. } | LogError::TruncatedLine { line, .. } => Some(*line),
             LogError::Io { line, .. } | LogError::CorruptStream { line, .. } => Some(*line),
-            LogError::Open { .. } | LogError::NoScans { .. } => None,
+            LogError::Open { .. } | LogError::NoScans { .. } | LogError::Ros(_) => None,
         }
     }
 }
