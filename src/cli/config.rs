@@ -88,6 +88,9 @@ pub struct FilterFlags {
     /// Wide search runs when the local agreement < this × the recent median (default 0.7).
     #[arg(long, value_name = "RATIO")]
     pub wide_trigger: Option<f64>,
+    /// Wide search: number of processed scans the recent median is taken over (default 20).
+    #[arg(long, value_name = "SCANS")]
+    pub wide_history: Option<usize>,
     /// Wide match taken when its agreement >= this × the recent median (default 0.95) ...
     #[arg(long, value_name = "RATIO")]
     pub wide_accept: Option<f64>,
@@ -351,6 +354,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("wide.accept_ratio", "--wide-accept"),
     ("wide.min_gain", "--wide-min-gain"),
     ("wide.mixture_share", "--wide-share"),
+    ("wide.history", "--wide-history"),
     ("check.endpoint_tolerance_m", "--check-tolerance"),
     ("check.window_scans", "--check-window"),
     ("check.see_through_margin_m", "--check-margin"),
@@ -446,6 +450,7 @@ impl FilterFlags {
         set!(self.wide_accept, cfg.wide.accept_ratio);
         set!(self.wide_min_gain, cfg.wide.min_gain);
         set!(self.wide_share, cfg.wide.mixture_share);
+        set!(self.wide_history, cfg.wide.history);
         match self.proposal.as_deref() {
             Some("gaussian") => cfg.proposal = ProposalKind::Gaussian,
             Some(_) => cfg.proposal = ProposalKind::Gmapping,
