@@ -321,7 +321,8 @@ impl Mapper {
         let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
         // Wide search: when the odometry put the best particle where its scan fits poorly,
         // search metres around the prediction and move a share of the particles there.
-        let best = &self.particles[self.best_index()];
+        let best_index = self.best_index();
+        let best = &self.particles[best_index];
         let mut wide = self.wide.run(
             &cfg.wide,
             &cfg.matcher,
@@ -354,6 +355,12 @@ impl Mapper {
                 steps[i] = step_since.compose(c);
             }
         }
+        // The wide search already climbed from the best particle's prediction; reuse that
+        // match unless the correction moved the particle.
+        let reuse = wide
+            .local_match
+            .filter(|_| steps[best_index] == step_since)
+            .map(|m| (best_index, m));
         let seed = cfg.seed;
         let results: Vec<Result<StepResult, GridError>> = self
             .particles
@@ -366,7 +373,10 @@ impl Mapper {
                 |beams, (i, ((p, scratch), &step))| {
                     // Match: the mode of the observation likelihood near the predicted pose
                     // (G07 sec. IV, the scan-matching step of the improved proposal).
-                    let m = hill_climb(&p.field, p.pose, &prepared.hits, &cfg.matcher);
+                    let m = match reuse {
+                        Some((j, m)) if j == i => m,
+                        _ => hill_climb(&p.field, p.pose, &prepared.hits, &cfg.matcher),
+                    };
                     let floor = cfg.matcher.unmatched_beam_log_likelihood;
                     let (pose, l, sigmas) = match cfg.proposal {
                         // GMapping: the mode, weighted by the likelihood there:

@@ -35,8 +35,8 @@
 use crate::geometry::Pose2;
 use crate::grid::TiledGrid;
 use crate::matching::{
-    branch_and_bound, hill_climb, LikelihoodField, MatcherConfig, PrecomputedGrids, ScorePatch,
-    SearchWindow,
+    branch_and_bound, hill_climb, LikelihoodField, MatchResult, MatcherConfig, PrecomputedGrids,
+    ScorePatch, SearchWindow,
 };
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -173,6 +173,10 @@ pub struct WideOutcome {
     pub wide_overlap: Option<f64>,
     /// Search nodes evaluated.
     pub nodes: u64,
+    /// The hill climb from the prediction the decision was based on; the filter reuses it
+    /// for the best particle when that particle was not moved.
+    #[serde(skip)]
+    pub local_match: Option<MatchResult>,
     /// Whether the applied correction exceeds 3 standard deviations of the motion model
     /// for the odometry step in some component: the scans overrode the odometry.
     pub beyond_motion_3_sigma: bool,
@@ -206,6 +210,7 @@ impl WideSearch {
         let local = hill_climb(field, predicted, hits, matcher);
         let (local_agreement, local_overlap) = agreement(field, grid, local.pose, hits);
         out.local_agreement = local_agreement;
+        out.local_match = Some(local);
         out.local_overlap = local_overlap;
         let median = median(&self.recent);
         self.recent.push_back(local_agreement);
