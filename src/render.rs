@@ -5,6 +5,7 @@ use crate::geometry::Pose2;
 use crate::grid::{GridError, GridGeometry, InsertScratch, LogOddsConfig, MapLimits, TiledGrid};
 use crate::log::Scan;
 use crate::matching::PreparedScan;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// How to render.
@@ -82,24 +83,44 @@ pub fn render_map(
 
 /// Inserts each `(scan index, scan, pose)` into a fresh grid (the index names the scan in
 /// errors): [`render_map`] for any subset of a log's scans.
+///
+/// The scans are taken in batches: each batch's ray casting runs in parallel (it reads
+/// nothing of the grid), then the updates are applied in log order, so the map is the
+/// same on any number of threads.
 pub fn render_scans<'a>(
     scans: impl Iterator<Item = (usize, &'a Scan, Pose2)>,
     cfg: &RenderConfig,
 ) -> Result<TiledGrid, RenderError> {
+    const BATCH: usize = 64;
     let geometry =
         GridGeometry::new(cfg.resolution_m).ok_or(RenderError::Resolution(cfg.resolution_m))?;
     let mut grid = TiledGrid::new(geometry, &cfg.sensor, cfg.limits);
-    let mut scratch = InsertScratch::default();
-    let mut beams = Vec::new();
-    for (index, scan, pose) in scans {
-        let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
-        let origin = prepared.world_beams(pose, &mut beams);
-        grid.insert_scan(origin, &beams, &mut scratch)
-            .map_err(|source| RenderError::Grid {
-                index,
-                line: scan.line,
-                source,
-            })?;
+    let mut plans: Vec<InsertScratch> = Vec::new();
+    let mut batch: Vec<(usize, &Scan, Pose2)> = Vec::with_capacity(BATCH);
+    let mut scans = scans.peekable();
+    while scans.peek().is_some() {
+        batch.clear();
+        batch.extend(scans.by_ref().take(BATCH));
+        plans.resize_with(batch.len().max(plans.len()), InsertScratch::default);
+        let grid_ref = &grid;
+        let planned: Vec<Result<(), GridError>> = batch
+            .par_iter()
+            .zip(plans.par_iter_mut())
+            .map_init(Vec::new, |beams, (&(_, scan, pose), plan)| {
+                let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
+                let origin = prepared.world_beams(pose, beams);
+                grid_ref.plan_scan(origin, beams, plan)
+            })
+            .collect();
+        for ((&(index, scan, _), plan), result) in batch.iter().zip(&mut plans).zip(planned) {
+            result
+                .and_then(|()| grid.apply_plan(plan))
+                .map_err(|source| RenderError::Grid {
+                    index,
+                    line: scan.line,
+                    source,
+                })?;
+        }
     }
     Ok(grid)
 }

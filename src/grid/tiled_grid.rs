@@ -79,6 +79,8 @@ pub struct InsertScratch {
     block_of_tile: Vec<u32>,
     touched: Vec<TileIndex>,
     ends: Vec<(CellIndex, bool)>,
+    /// Bounding box of the planned scan's cells (inclusive).
+    bounds: (CellIndex, CellIndex),
     /// Cells whose occupied state changed in the last insertion.
     pub flipped: Vec<CellIndex>,
 }
@@ -212,6 +214,19 @@ impl TiledGrid {
         beams: &[WorldBeam],
         scratch: &mut InsertScratch,
     ) -> Result<(), GridError> {
+        self.plan_scan(origin, beams, scratch)?;
+        self.apply_plan(scratch)
+    }
+
+    /// The first half of [`insert_scan`](Self::insert_scan): which cells the scan updates
+    /// and how, left in `scratch`, without touching the grid (so that many scans can be
+    /// planned in parallel and applied in order, with the same result).
+    pub fn plan_scan(
+        &self,
+        origin: Point2,
+        beams: &[WorldBeam],
+        scratch: &mut InsertScratch,
+    ) -> Result<(), GridError> {
         scratch.flipped.clear();
         if !(origin.x.is_finite() && origin.y.is_finite()) {
             return Err(GridError::NotFinite {
@@ -234,7 +249,7 @@ impl TiledGrid {
             hi = CellIndex::new(hi.x.max(c.x), hi.y.max(c.y));
             scratch.ends.push((c, b.hit));
         }
-        self.ensure_covers(lo, hi)?;
+        scratch.bounds = (lo, hi);
         // Phase 1: decide the update of every cell, at most one per cell, in two bitmaps
         // with one 64-word block per tile the scan touches (blocks are handed out on first
         // touch, so long beams through open space cost only the tiles they cross). Phase 2
@@ -246,9 +261,9 @@ impl TiledGrid {
             hit: hit_bits,
             seen,
             ends,
-            flipped,
             block_of_tile,
             touched,
+            ..
         } = scratch;
         block_of_tile.clear();
         block_of_tile.resize(tw * (thi.y - tlo.y + 1) as usize, u32::MAX);
@@ -281,7 +296,24 @@ impl TiledGrid {
                 seen[i >> 6] |= 1 << (i & 63);
             });
         }
-        // Phase 2: apply, one tile at a time (one copy-on-write check per tile).
+        Ok(())
+    }
+
+    /// The second half of [`insert_scan`](Self::insert_scan): applies the update
+    /// [`plan_scan`](Self::plan_scan) left in `scratch`, one tile at a time (one
+    /// copy-on-write check per tile), and leaves the flipped cells in `scratch.flipped`.
+    pub fn apply_plan(&mut self, scratch: &mut InsertScratch) -> Result<(), GridError> {
+        let (lo, hi) = scratch.bounds;
+        self.ensure_covers(lo, hi)?;
+        const WORDS: usize = TILE_CELLS / 64;
+        let InsertScratch {
+            hit: hit_bits,
+            seen,
+            flipped,
+            touched,
+            ..
+        } = scratch;
+        flipped.clear();
         let u = self.update;
         for (block, &ti) in touched.iter().enumerate() {
             let tile = self

@@ -56,14 +56,17 @@ impl FieldConfig {
     }
 }
 
-/// `floor` without a libm call (the default x86-64 target has no SSE4.1 `roundss`).
-/// Exact for |x| < 2^31, which the grid's extent limit guarantees.
+/// `floor` without a libm call (the default x86-64 target has no SSE4.1 `roundss`), as the
+/// integer and the fraction `x - floor(x)` in [0, 1). One float-to-integer conversion, not
+/// two: this runs for every beam of every match. Exact for |x| < 2^24, which the grid's
+/// extent limit guarantees.
 #[inline(always)]
-fn fast_floor(x: f32) -> f32 {
-    let t = x as i32 as f32;
+fn floor_split(x: f32) -> (i32, f32) {
+    let t = x as i32;
     // Branch-free: beams end left and right of the origin in equal numbers, so a branch
     // here would be mispredicted half the time.
-    t - ((t > x) as u8 as f32)
+    let f = t - ((t as f32 > x) as i32);
+    (f, x - f as f32)
 }
 
 /// Field values are stored as `u16` fixed point: `value = stored / FIELD_SCALE`. Half the
@@ -343,11 +346,9 @@ impl LikelihoodField {
     /// interpolated between cell centres.
     #[inline(always)]
     pub fn sample(&self, x_cells: f32, y_cells: f32) -> f32 {
-        let u = x_cells - 0.5;
-        let v = y_cells - 0.5;
-        let (fu, fv) = (fast_floor(u), fast_floor(v));
-        let (ax, ay) = (u - fu, v - fv);
-        let c = CellIndex::new(fu as i32, fv as i32);
+        let (cx, ax) = floor_split(x_cells - 0.5);
+        let (cy, ay) = floor_split(y_cells - 0.5);
+        let c = CellIndex::new(cx, cy);
         let o = c.offset_in_tile();
         debug_assert!((0.0..=1.0).contains(&ax) && (0.0..=1.0).contains(&ay));
         let (v00, v10, v01, v11);
