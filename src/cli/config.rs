@@ -58,6 +58,12 @@ pub struct FilterFlags {
     /// Use every (N+1)-th beam for matching [GMapping: lskip] (default 0).
     #[arg(long, value_name = "N")]
     pub beam_skip: Option<usize>,
+    /// The climb's larger steps score every N-th beam only (default 1: every beam).
+    #[arg(long, value_name = "N")]
+    pub coarse_beam_stride: Option<usize>,
+    /// Number of the climb's smallest steps that score every beam (default 2).
+    #[arg(long, value_name = "N")]
+    pub fine_levels: Option<u32>,
     /// Sigma of the likelihood field, metres [GMapping: sigma] (default 0.1).
     #[arg(long, value_name = "M")]
     pub field_sigma: Option<f64>,
@@ -344,6 +350,8 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("matcher.iterations", "--iterations"),
     ("matcher.minimum_score", "--minimum-score"),
     ("matcher.beam_skip", "--beam-skip"),
+    ("matcher.coarse_beam_stride", "--coarse-beam-stride"),
+    ("matcher.fine_levels", "--fine-levels"),
     ("field.sigma_m", "--field-sigma"),
     ("gaussian.temperature", "--gaussian-temperature"),
     ("wide.linear_window_m", "--wide-window"),
@@ -438,6 +446,8 @@ impl FilterFlags {
         set!(self.minimum_score, cfg.matcher.minimum_score);
         set!(self.ogain, cfg.ogain);
         set!(self.beam_skip, cfg.matcher.beam_skip);
+        set!(self.coarse_beam_stride, cfg.matcher.coarse_beam_stride);
+        set!(self.fine_levels, cfg.matcher.fine_levels);
         set!(self.field_sigma, cfg.field.sigma_m);
         set!(self.max_extent, cfg.limits.max_extent_m);
         set!(self.max_map_memory, cfg.limits.max_map_memory_mib);

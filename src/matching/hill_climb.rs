@@ -24,6 +24,11 @@ pub struct MatcherConfig {
     pub unmatched_beam_log_likelihood: f64,
     /// Use every (skip+1)-th beam for matching (GMapping `lskip`).
     pub beam_skip: usize,
+    /// The climb's first steps (all but the last `fine_levels` step sizes) score every
+    /// n-th beam only; 1 scores every beam at every step.
+    pub coarse_beam_stride: usize,
+    /// Number of the smallest step sizes that score every beam.
+    pub fine_levels: u32,
 }
 
 impl Default for MatcherConfig {
@@ -35,6 +40,8 @@ impl Default for MatcherConfig {
             minimum_score: 0.0,
             unmatched_beam_log_likelihood: -6.0,
             beam_skip: 0,
+            coarse_beam_stride: 1,
+            fine_levels: 2,
         }
     }
 }
@@ -84,6 +91,18 @@ impl MatcherConfig {
             return Err(format!(
                 "beam_skip is {}, must lie in [0, 100]",
                 self.beam_skip
+            ));
+        }
+        if !(1..=16).contains(&self.coarse_beam_stride) {
+            return Err(format!(
+                "coarse_beam_stride is {}, must lie in [1, 16]",
+                self.coarse_beam_stride
+            ));
+        }
+        if self.fine_levels > 30 {
+            return Err(format!(
+                "fine_levels is {}, must lie in [0, 30]",
+                self.fine_levels
             ));
         }
         Ok(())
@@ -146,6 +165,21 @@ pub fn scan_score(field: &LikelihoodField, pose: Pose2, hits: &[[f32; 2]]) -> f6
     sum as f64
 }
 
+/// [`scan_score`] over every `stride`-th endpoint (the first, the `1 + stride`-th, ...).
+#[inline]
+fn strided_score(field: &LikelihoodField, pose: Pose2, hits: &[[f32; 2]], stride: usize) -> f64 {
+    if stride == 1 {
+        return scan_score(field, pose, hits);
+    }
+    let t = CellTransform::new(field, pose);
+    let mut sum = 0.0f32;
+    for &p in hits.iter().step_by(stride) {
+        let (x, y) = t.apply(p);
+        sum += field.sample(x, y);
+    }
+    sum as f64
+}
+
 /// Log-likelihood of the endpoints `hits` at `pose`: the sum over beams of the log of the
 /// field value, each beam floored at `unmatched_beam_log_likelihood`.
 pub fn scan_log_likelihood(
@@ -175,8 +209,19 @@ pub fn hill_climb(
     cfg: &MatcherConfig,
 ) -> MatchResult {
     const MAX_EVALUATIONS: u32 = 2000;
+    // The large steps only find the basin; a subset of the beams tells it as well as all
+    // of them. The last `fine_levels` step sizes score every beam.
+    let coarse_levels = cfg.iterations.saturating_sub(cfg.fine_levels);
+    let stride_at = |halvings: u32| {
+        if halvings < coarse_levels {
+            cfg.coarse_beam_stride.max(1)
+        } else {
+            1
+        }
+    };
     let mut best = start;
-    let mut best_score = scan_score(field, start, hits);
+    let mut stride = stride_at(0);
+    let mut best_score = strided_score(field, start, hits, stride);
     let mut evaluations = 1;
     let (mut ls, mut as_) = (cfg.linear_step_m, cfg.angular_step_rad);
     let mut halvings = 0;
@@ -198,7 +243,7 @@ pub fn hill_climb(
             if last_move == Some(i ^ 1) {
                 continue;
             }
-            let sc = scan_score(field, m, hits);
+            let sc = strided_score(field, m, hits, stride);
             evaluations += 1;
             if sc > round_score {
                 round_score = sc;
@@ -214,7 +259,17 @@ pub fn hill_climb(
             ls *= 0.5;
             as_ *= 0.5;
             halvings += 1;
+            let next = stride_at(halvings);
+            if next != stride {
+                stride = next;
+                best_score = strided_score(field, best, hits, stride);
+                evaluations += 1;
+            }
         }
+    }
+    if stride != 1 {
+        // Stopped by the evaluation cap while still coarse: report the full score.
+        best_score = scan_score(field, best, hits);
     }
     let accepted = best_score >= cfg.minimum_score && !hits.is_empty();
     MatchResult {
