@@ -124,3 +124,93 @@ pub fn render_scans<'a>(
     }
     Ok(grid)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::log::LaserGeometry;
+
+    /// Scans of a robot driving along a 4 m wide corridor with a side room, enough of
+    /// them to fill several batches.
+    fn drive() -> (Vec<Scan>, Vec<Pose2>) {
+        let geometry = LaserGeometry::for_old_format(180, 81.83);
+        let (mut scans, mut poses) = (Vec::new(), Vec::new());
+        for i in 0..150 {
+            let pose = Pose2::new(0.2 * i as f64, 0.01 * (i % 7) as f64, 0.02 * (i % 5) as f64);
+            let ranges = (0..180)
+                .map(|b| {
+                    let a = geometry.beam_angle(b) + pose.theta;
+                    let s = a.sin().abs();
+                    let r = if s > 0.05 { 2.0 / s } else { 81.83 };
+                    // Every 9th beam returns nothing within the usable range.
+                    if b % 9 == 0 {
+                        81.83
+                    } else {
+                        r.min(25.0 + (b % 4) as f64)
+                    }
+                })
+                .collect();
+            scans.push(Scan::test_flaser(ranges, pose, i as f64));
+            poses.push(pose);
+        }
+        (scans, poses)
+    }
+
+    #[test]
+    fn batched_parallel_render_equals_inserting_the_scans_one_by_one() {
+        let (scans, poses) = drive();
+        let cfg = RenderConfig {
+            resolution_m: 0.05,
+            max_usable_range_m: 20.0,
+            sensor: LogOddsConfig::default(),
+            limits: MapLimits::default(),
+        };
+        let rendered = render_map(&scans, &poses, &cfg).unwrap();
+        let mut one_by_one =
+            TiledGrid::new(GridGeometry::new(0.05).unwrap(), &cfg.sensor, cfg.limits);
+        let (mut scratch, mut beams) = (InsertScratch::default(), Vec::new());
+        for (scan, &pose) in scans.iter().zip(&poses) {
+            let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
+            let origin = prepared.world_beams(pose, &mut beams);
+            one_by_one
+                .insert_scan(origin, &beams, &mut scratch)
+                .unwrap();
+        }
+        let cells = |g: &TiledGrid| -> Vec<(crate::grid::TileIndex, Vec<f32>)> {
+            let mut v: Vec<_> = g
+                .tiles()
+                .map(|(ti, t)| {
+                    (
+                        ti,
+                        (0..crate::grid::TILE_CELLS)
+                            .map(|o| t.log_odds(o))
+                            .collect(),
+                    )
+                })
+                .collect();
+            v.sort_by_key(|(ti, _)| *ti);
+            v
+        };
+        let (a, b) = (cells(&rendered), cells(&one_by_one));
+        assert!(a.len() > 4, "the drive covers several tiles");
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn a_scan_beyond_the_map_limits_is_an_error_naming_the_scan() {
+        let (scans, poses) = drive();
+        let cfg = RenderConfig {
+            resolution_m: 0.05,
+            max_usable_range_m: 20.0,
+            sensor: LogOddsConfig::default(),
+            limits: MapLimits {
+                max_extent_m: 35.0,
+                ..MapLimits::default()
+            },
+        };
+        match render_map(&scans, &poses, &cfg) {
+            Err(RenderError::Grid { index, .. }) => assert!(index > 0 && index < scans.len()),
+            other => panic!("expected a grid error, got {other:?}"),
+        }
+    }
+}

@@ -349,6 +349,39 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn coarse_steps_on_a_quarter_of_the_beams_still_find_the_pose_and_report_the_full_score() {
+        let (g, hits) = room();
+        let field = LikelihoodField::from_grid(&g, &FieldConfig::default());
+        let full = MatcherConfig::default();
+        let coarse = MatcherConfig {
+            coarse_beam_stride: 4,
+            ..full
+        };
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+        for _ in 0..50 {
+            let start = Pose2::new(
+                rng.gen_range(-0.1..0.1),
+                rng.gen_range(-0.1..0.1),
+                rng.gen_range(-3.0f64..3.0).to_radians(),
+            );
+            let m = hill_climb(&field, start, &hits, &coarse);
+            assert!(m.accepted);
+            assert!(
+                m.pose.translation_norm() < 0.02 && m.pose.theta.abs() < 0.5f64.to_radians(),
+                "from {start:?} the coarse climb ended at {:?}",
+                m.pose
+            );
+            assert_eq!(m.score, scan_score(&field, m.pose, &hits));
+        }
+        assert!(MatcherConfig {
+            coarse_beam_stride: 0,
+            ..full
+        }
+        .validate()
+        .is_err());
+    }
+
+    #[test]
     fn score_is_highest_at_the_true_pose() {
         let (g, hits) = room();
         let field = LikelihoodField::from_grid(&g, &FieldConfig::default());
