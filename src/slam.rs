@@ -173,6 +173,17 @@ pub fn refine_poses(
             if d.translation_norm() < SAME_START.0 && d.theta.abs() < SAME_START.1 {
                 return m.pose;
             }
+            // The second start lies within the climb's first step of the match found:
+            // a climb from there would begin where this one ended. (On Intel this skips
+            // two climbs in three of the second starts; 94 % of those end on the same
+            // pose to 5 mm.)
+            let e = m.pose.between(alt);
+            if e.x.abs() < cfg.matcher.linear_step_m
+                && e.y.abs() < cfg.matcher.linear_step_m
+                && e.theta.abs() < cfg.matcher.angular_step_rad
+            {
+                return m.pose;
+            }
             let a = hill_climb(&field, alt, &prepared.hits, &cfg.matcher);
             if a.score > m.score {
                 a.pose

@@ -106,6 +106,13 @@ pub struct FilterFlags {
     /// Share of the particles that take the wide match (default 0.5).
     #[arg(long, value_name = "FRACTION")]
     pub wide_share: Option<f64>,
+    /// The wide match is not taken when a pose at least --wide-ambiguity-radius from it
+    /// scores this share of its score or more (default 0.95).
+    #[arg(long, value_name = "RATIO")]
+    pub wide_ambiguity: Option<f64>,
+    /// See --wide-ambiguity, metres (default 0.5).
+    #[arg(long, value_name = "M")]
+    pub wide_ambiguity_radius: Option<f64>,
     /// Do not refine every scan's pose against the final map (GMapping's behaviour).
     #[arg(long)]
     pub no_refine: bool,
@@ -362,6 +369,8 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("wide.accept_ratio", "--wide-accept"),
     ("wide.min_gain", "--wide-min-gain"),
     ("wide.mixture_share", "--wide-share"),
+    ("wide.ambiguity_ratio", "--wide-ambiguity"),
+    ("wide.ambiguity_radius_m", "--wide-ambiguity-radius"),
     ("wide.history", "--wide-history"),
     ("check.endpoint_tolerance_m", "--check-tolerance"),
     ("check.window_scans", "--check-window"),
@@ -460,6 +469,8 @@ impl FilterFlags {
         set!(self.wide_accept, cfg.wide.accept_ratio);
         set!(self.wide_min_gain, cfg.wide.min_gain);
         set!(self.wide_share, cfg.wide.mixture_share);
+        set!(self.wide_ambiguity, cfg.wide.ambiguity_ratio);
+        set!(self.wide_ambiguity_radius, cfg.wide.ambiguity_radius_m);
         set!(self.wide_history, cfg.wide.history);
         match self.proposal.as_deref() {
             Some("gaussian") => cfg.proposal = ProposalKind::Gaussian,

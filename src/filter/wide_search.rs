@@ -35,8 +35,8 @@
 use crate::geometry::Pose2;
 use crate::grid::TiledGrid;
 use crate::matching::{
-    branch_and_bound, hill_climb, LikelihoodField, MatchResult, MatcherConfig, PrecomputedGrids,
-    ScorePatch, SearchWindow,
+    branch_and_bound, branch_and_bound_outside, hill_climb, LikelihoodField, MatchResult,
+    MatcherConfig, PrecomputedGrids, ScorePatch, SearchWindow,
 };
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -81,6 +81,11 @@ pub struct WideSearchConfig {
     pub accept_ratio: f64,
     /// Share of the particles that take the wide match's correction.
     pub mixture_share: f64,
+    /// The wide match is ambiguous, and not taken, when a pose at least
+    /// `ambiguity_radius_m` from it scores this share of its search score or more.
+    pub ambiguity_ratio: f64,
+    /// See `ambiguity_ratio`, metres.
+    pub ambiguity_radius_m: f64,
 }
 
 impl Default for WideSearchConfig {
@@ -96,6 +101,8 @@ impl Default for WideSearchConfig {
             min_gain: 0.2,
             accept_ratio: 0.95,
             mixture_share: 0.5,
+            ambiguity_ratio: 0.95,
+            ambiguity_radius_m: 0.5,
         }
     }
 }
@@ -118,6 +125,8 @@ impl WideSearchConfig {
         check("min_gain", self.min_gain, 0.0, 1.0)?;
         check("accept_ratio", self.accept_ratio, 0.0, 1.0)?;
         check("mixture_share", self.mixture_share, 0.0, 1.0)?;
+        check("ambiguity_ratio", self.ambiguity_ratio, 0.0, 1.0)?;
+        check("ambiguity_radius_m", self.ambiguity_radius_m, 0.0, 20.0)?;
         if self.history == 0 || self.history > 10_000 {
             return Err(format!(
                 "history is {}, must lie in [1, 10000]",
@@ -173,6 +182,11 @@ pub struct WideOutcome {
     pub wide_overlap: Option<f64>,
     /// Search nodes evaluated.
     pub nodes: u64,
+    /// Search score of the wide match and of the best pose at least `ambiguity_radius_m`
+    /// from it (when one reached `ambiguity_ratio` of it), when the search ran.
+    pub search_score: Option<f64>,
+    /// See `search_score`.
+    pub rival_score: Option<f64>,
     /// The hill climb from the prediction the decision was based on; the filter reuses it
     /// for the best particle when that particle was not moved.
     #[serde(skip)]
@@ -255,13 +269,29 @@ impl WideSearch {
             return out;
         };
         out.nodes = m.nodes_visited;
+        out.search_score = Some(m.score);
+        // A match on a ridge of equally good poses (a plain corridor's length) says
+        // nothing about where along the ridge the robot is: the odometry knows better.
+        let rival = branch_and_bound_outside(
+            &grids,
+            &near,
+            predicted,
+            &window,
+            cfg.ambiguity_ratio * m.score,
+            (m.pose.x, m.pose.y, cfg.ambiguity_radius_m),
+        );
+        out.rival_score = rival.map(|r| r.score);
+        if let Some(r) = rival {
+            out.nodes += r.nodes_visited;
+        }
         let wide = hill_climb(field, m.pose, hits, matcher);
         let (wide_agreement, wide_overlap) = agreement(field, grid, wide.pose, hits);
         out.wide_agreement = Some(wide_agreement);
         out.wide_overlap = Some(wide_overlap);
         out.correction = Some(predicted.between(wide.pose));
         let typical = median.unwrap_or(wide_agreement);
-        out.applied = wide_agreement > local_agreement + cfg.min_gain
+        out.applied = rival.is_none()
+            && wide_agreement > local_agreement + cfg.min_gain
             && wide_agreement >= cfg.accept_ratio * typical
             && wide_overlap >= 0.5 * local_overlap;
         if out.applied {
@@ -403,6 +433,80 @@ mod tests {
         }
         // That auto does search, and takes the match, where the hill climb fails is
         // pinned end to end on maps/faults (tests/mapping.rs).
+    }
+
+    /// A plain corridor 2 m wide and 30 m long, observed from the origin; the scan sees
+    /// its walls within 6 m.
+    fn observed_corridor() -> (TiledGrid, Vec<[f32; 2]>) {
+        let geo = crate::grid::GridGeometry::new(0.05).unwrap();
+        let mut grid = TiledGrid::new(
+            geo,
+            &crate::grid::LogOddsConfig::default(),
+            crate::grid::MapLimits::default(),
+        );
+        let mut beams = Vec::new();
+        for i in -600..=600 {
+            let x = i as f64 * 0.025;
+            for y in [-1.0 + 0.025, 1.0 + 0.025] {
+                beams.push(WorldBeam {
+                    end: Point2::new(x, y),
+                    hit: true,
+                });
+            }
+        }
+        let mut scratch = InsertScratch::default();
+        for _ in 0..3 {
+            for x0 in [-12.0, -6.0, 0.0, 6.0, 12.0] {
+                grid.insert_scan(Point2::new(x0, 0.0), &beams, &mut scratch)
+                    .unwrap();
+            }
+        }
+        let hits = beams
+            .iter()
+            .filter(|b| b.end.x.abs() < 6.0)
+            .step_by(3)
+            .map(|b| [b.end.x as f32, b.end.y as f32])
+            .collect();
+        (grid, hits)
+    }
+
+    #[test]
+    fn a_match_along_a_plain_corridor_is_ambiguous_and_not_taken() {
+        let (grid, hits) = observed_corridor();
+        let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
+        // Off across the corridor and along it: across, the scan can tell; along, not.
+        let predicted = Pose2::new(0.8, 0.3, 0.05);
+        let out = WideSearch::default().run(
+            &always(),
+            &MatcherConfig::default(),
+            &field,
+            &grid,
+            predicted,
+            &hits,
+            0.0,
+        );
+        assert!(out.ran, "{out:?}");
+        assert!(out.rival_score.is_some() && !out.applied, "{out:?}");
+        // The two best poses lie along the corridor, not across it.
+        let found = predicted.compose(out.correction.unwrap());
+        assert!(found.y.abs() < 0.1 && found.theta.abs() < 0.05, "{found:?}");
+    }
+
+    #[test]
+    fn a_match_in_a_room_with_features_is_unique() {
+        let (grid, hits) = observed_room();
+        let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
+        let predicted = Pose2::new(0.7, -0.4, 0.3);
+        let out = WideSearch::default().run(
+            &always(),
+            &MatcherConfig::default(),
+            &field,
+            &grid,
+            predicted,
+            &hits,
+            0.0,
+        );
+        assert!(out.ran && out.rival_score.is_none(), "{out:?}");
     }
 
     #[test]

@@ -314,6 +314,39 @@ pub fn branch_and_bound(
     window: &SearchWindow,
     min_score: f64,
 ) -> Option<BnbMatch> {
+    search(grids, points_robot, center, window, min_score, None)
+}
+
+/// [`branch_and_bound`] over the window without the poses whose position lies within
+/// `radius_m` of `(x, y)`: the best match somewhere else, to tell a unique match from one
+/// on a ridge of equally good poses (a corridor's length). `None` when nothing outside
+/// reaches `min_score`.
+pub fn branch_and_bound_outside(
+    grids: &PrecomputedGrids,
+    points_robot: &[[f32; 2]],
+    center: Pose2,
+    window: &SearchWindow,
+    min_score: f64,
+    excluded: (f64, f64, f64),
+) -> Option<BnbMatch> {
+    search(
+        grids,
+        points_robot,
+        center,
+        window,
+        min_score,
+        Some(excluded),
+    )
+}
+
+fn search(
+    grids: &PrecomputedGrids,
+    points_robot: &[[f32; 2]],
+    center: Pose2,
+    window: &SearchWindow,
+    min_score: f64,
+    excluded: Option<(f64, f64, f64)>,
+) -> Option<BnbMatch> {
     let d = Discretised::new(grids, points_robot, center, window)?;
     let top = grids.depth() - 1;
     let block = 1i64 << top;
@@ -356,7 +389,13 @@ pub fn branch_and_bound(
         }
         if n.h == 0 {
             // At level 0 the bound is the score itself.
-            best = Some((n.bound, d.pose(n.a, n.dx, n.dy)));
+            let pose = d.pose(n.a, n.dx, n.dy);
+            if let Some((x, y, r)) = excluded {
+                if (pose.x - x).hypot(pose.y - y) < r {
+                    continue;
+                }
+            }
+            best = Some((n.bound, pose));
             continue;
         }
         let h = n.h - 1;

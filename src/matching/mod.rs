@@ -7,7 +7,8 @@ mod likelihood_field;
 mod prepared_scan;
 
 pub use branch_and_bound::{
-    branch_and_bound, exhaustive_search, BnbMatch, PrecomputedGrids, ScorePatch, SearchWindow,
+    branch_and_bound, branch_and_bound_outside, exhaustive_search, BnbMatch, PrecomputedGrids,
+    ScorePatch, SearchWindow,
 };
 pub use hill_climb::{hill_climb, scan_log_likelihood, scan_score, MatchResult, MatcherConfig};
 pub use likelihood_field::{FieldConfig, FieldTile, LikelihoodField};
