@@ -97,13 +97,19 @@ mod tests {
     #[cfg(unix)]
     #[test]
     fn cpu_time_grows_with_work() {
+        // Busy until the clock shows 50 ms of CPU time, or 30 s of wall time have passed
+        // (a loaded machine gives the test only a share of a core; a clock that does not
+        // advance fails).
         let before = process_cpu_time_s().unwrap();
         let mut x = 0u64;
         let t0 = std::time::Instant::now();
-        while t0.elapsed().as_millis() < 150 {
-            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+        let mut after = before;
+        while after - before < 0.05 && t0.elapsed().as_secs() < 30 {
+            for _ in 0..100_000 {
+                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+            }
+            after = process_cpu_time_s().unwrap();
         }
-        let after = process_cpu_time_s().unwrap();
         assert!(after - before >= 0.05, "{before} -> {after}");
     }
 
