@@ -75,6 +75,9 @@ pub struct RefineConfig {
     pub passes: u32,
 }
 
+/// Largest map side in cells: 2^22 (210 km at 5 cm cells).
+const MAX_CELLS_ACROSS: f64 = 4_194_304.0;
+
 impl Default for RefineConfig {
     fn default() -> Self {
         RefineConfig {
@@ -141,6 +144,15 @@ impl MapperConfig {
         pos("ogain", self.ogain, 1.0e6)?;
         pos("max_odometry_step_m", self.max_odometry_step_m, 1.0e6)?;
         pos("limits.max_extent_m", self.limits.max_extent_m, 1.0e6)?;
+        // The matcher computes cell coordinates in `f32` and splits them exactly only
+        // below 2^22 cells from the origin.
+        let cells = self.limits.max_extent_m / self.resolution_m;
+        if cells > MAX_CELLS_ACROSS {
+            return e(format!(
+                "limits.max_extent_m / resolution_m is {cells:.0} cells, must be at most \
+                 {MAX_CELLS_ACROSS:.0} (a smaller extent or a coarser resolution)"
+            ));
+        }
         pos(
             "limits.max_map_memory_mib",
             self.limits.max_map_memory_mib,

@@ -157,12 +157,7 @@ impl CellTransform {
 #[inline]
 pub fn scan_score(field: &LikelihoodField, pose: Pose2, hits: &[[f32; 2]]) -> f64 {
     let t = CellTransform::new(field, pose);
-    let mut sum = 0.0f32;
-    for &p in hits {
-        let (x, y) = t.apply(p);
-        sum += field.sample(x, y);
-    }
-    sum as f64
+    field.sum_samples(hits.iter().map(|&p| t.apply(p))) as f64
 }
 
 /// [`scan_score`] over every `stride`-th endpoint (the first, the `1 + stride`-th, ...).
@@ -172,12 +167,7 @@ fn strided_score(field: &LikelihoodField, pose: Pose2, hits: &[[f32; 2]], stride
         return scan_score(field, pose, hits);
     }
     let t = CellTransform::new(field, pose);
-    let mut sum = 0.0f32;
-    for &p in hits.iter().step_by(stride) {
-        let (x, y) = t.apply(p);
-        sum += field.sample(x, y);
-    }
-    sum as f64
+    field.sum_samples(hits.iter().step_by(stride).map(|&p| t.apply(p))) as f64
 }
 
 /// Log-likelihood of the endpoints `hits` at `pose`: the sum over beams of the log of the

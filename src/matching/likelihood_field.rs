@@ -56,17 +56,25 @@ impl FieldConfig {
     }
 }
 
-/// `floor` without a libm call (the default x86-64 target has no SSE4.1 `roundss`), as the
-/// integer and the fraction `x - floor(x)` in [0, 1). One float-to-integer conversion, not
-/// two: this runs for every beam of every match. Exact for |x| < 2^24, which the grid's
-/// extent limit guarantees.
+/// `floor(x)` as an integer and the fraction `x - floor(x)` in [0, 1), without a libm
+/// call (the default x86-64 target has no SSE4.1 `roundss`) and without Rust's saturating
+/// float-to-integer conversion, which costs more than the rest of a field sample: adding
+/// 1.5 · 2^23 rounds `x` to an integer held in the low mantissa bits. Exact for
+/// |x| < 2^22 cells, which [`MapperConfig`](crate::filter::MapperConfig) guarantees
+/// (`limits.max_extent_m / resolution_m`); beyond, the cell is wrong but the lookup stays
+/// in bounds.
 #[inline(always)]
 fn floor_split(x: f32) -> (i32, f32) {
-    let t = x as i32;
+    const MAGIC: f32 = 12_582_912.0;
+    let shifted = x + MAGIC;
+    let rounded = shifted - MAGIC;
     // Branch-free: beams end left and right of the origin in equal numbers, so a branch
     // here would be mispredicted half the time.
-    let f = t - ((t as f32 > x) as i32);
-    (f, x - f as f32)
+    let above = (rounded > x) as i32;
+    let i = (shifted.to_bits() as i32)
+        .wrapping_sub(MAGIC.to_bits() as i32)
+        .wrapping_sub(above);
+    (i, x - (rounded - above as f32))
 }
 
 /// Field values are stored as `u16` fixed point: `value = stored / FIELD_SCALE`. Half the
@@ -84,6 +92,37 @@ struct RecomputeScratch {
 /// One tile of field values in [0, 1] (fixed point, see `FIELD_SCALE`).
 #[derive(Clone)]
 pub struct FieldTile([u16; TILE_CELLS]);
+
+impl FieldTile {
+    /// Bilinear interpolation between the cell at `o` and its neighbours at `+x`, `+y` and
+    /// `+x+y`, all in this tile; `(ax, ay)` is the point's offset from the first cell's
+    /// centre in cells.
+    #[inline(always)]
+    fn bilinear(&self, o: usize, ax: f32, ay: f32) -> f32 {
+        let [v00, v10, v01, v11] = self.corners(o);
+        lerp2(v00, v10, v01, v11, ax, ay)
+    }
+
+    /// The stored values at `o` and its `+x`, `+y` and `+x+y` neighbours, in this tile.
+    #[inline(always)]
+    fn corners(&self, o: usize) -> [f32; 4] {
+        let v = &self.0;
+        [
+            v[o] as f32,
+            v[o + 1] as f32,
+            v[o + TILE_SIZE] as f32,
+            v[o + TILE_SIZE + 1] as f32,
+        ]
+    }
+}
+
+/// Bilinear interpolation of four stored values, as a field value.
+#[inline(always)]
+fn lerp2(v00: f32, v10: f32, v01: f32, v11: f32, ax: f32, ay: f32) -> f32 {
+    let bottom = v00 + (v10 - v00) * ax;
+    let top = v01 + (v11 - v01) * ax;
+    (bottom + (top - bottom) * ay) * (1.0 / FIELD_SCALE)
+}
 
 impl Default for FieldTile {
     fn default() -> Self {
@@ -350,28 +389,101 @@ impl LikelihoodField {
         let (cy, ay) = floor_split(y_cells - 0.5);
         let c = CellIndex::new(cx, cy);
         let o = c.offset_in_tile();
-        debug_assert!((0.0..=1.0).contains(&ax) && (0.0..=1.0).contains(&ay));
-        let (v00, v10, v01, v11);
         if (o % TILE_SIZE) < TILE_SIZE - 1 && o < TILE_CELLS - TILE_SIZE {
             // All four cells lie in one tile.
             match self.tiles.get(c.tile()) {
-                None => return 0.0,
-                Some(t) => {
-                    v00 = t.0[o] as f32;
-                    v10 = t.0[o + 1] as f32;
-                    v01 = t.0[o + TILE_SIZE] as f32;
-                    v11 = t.0[o + TILE_SIZE + 1] as f32;
-                }
+                None => 0.0,
+                Some(t) => t.bilinear(o, ax, ay),
             }
         } else {
-            v00 = self.raw(c);
-            v10 = self.raw(CellIndex::new(c.x + 1, c.y));
-            v01 = self.raw(CellIndex::new(c.x, c.y + 1));
-            v11 = self.raw(CellIndex::new(c.x + 1, c.y + 1));
+            self.sample_across_tiles(c, ax, ay)
         }
-        let bottom = v00 + (v10 - v00) * ax;
-        let top = v01 + (v11 - v01) * ax;
-        (bottom + (top - bottom) * ay) * (1.0 / FIELD_SCALE)
+    }
+
+    /// The sum of [`sample`](Self::sample) over `points` (cell units), in order: the same
+    /// value, faster. The points go in chunks through passes the compiler can vectorise
+    /// (the cell split and the interpolation), with only the lookups one by one; a scan's
+    /// consecutive endpoints mostly fall in the same tile, so the tile is looked up only
+    /// when it changes.
+    #[inline]
+    pub fn sum_samples(&self, mut points: impl Iterator<Item = (f32, f32)>) -> f32 {
+        const CHUNK: usize = 64;
+        let mut sum = 0.0f32;
+        let mut cached_index = TileIndex {
+            x: i32::MIN,
+            y: i32::MIN,
+        };
+        let mut cached: Option<&FieldTile> = None;
+        let (mut xs, mut ys) = ([0.0f32; CHUNK], [0.0f32; CHUNK]);
+        let (mut ix, mut iy) = ([0i32; CHUNK], [0i32; CHUNK]);
+        let mut corners = [[0.0f32; 4]; CHUNK];
+        let mut values = [0.0f32; CHUNK];
+        loop {
+            let mut n = 0;
+            for (x, y) in points.by_ref().take(CHUNK) {
+                xs[n] = x;
+                ys[n] = y;
+                n += 1;
+            }
+            if n == 0 {
+                break;
+            }
+            for k in 0..n {
+                let (cx, ax) = floor_split(xs[k] - 0.5);
+                let (cy, ay) = floor_split(ys[k] - 0.5);
+                ix[k] = cx;
+                iy[k] = cy;
+                xs[k] = ax;
+                ys[k] = ay;
+            }
+            for k in 0..n {
+                let c = CellIndex::new(ix[k], iy[k]);
+                let o = c.offset_in_tile();
+                corners[k] = if (o % TILE_SIZE) < TILE_SIZE - 1 && o < TILE_CELLS - TILE_SIZE {
+                    let ti = c.tile();
+                    if ti != cached_index {
+                        cached_index = ti;
+                        cached = self.tiles.get(ti).map(|t| &**t);
+                    }
+                    match cached {
+                        None => [0.0; 4],
+                        Some(t) => t.corners(o),
+                    }
+                } else {
+                    self.corners_across_tiles(c)
+                };
+            }
+            for k in 0..n {
+                let [v00, v10, v01, v11] = corners[k];
+                values[k] = lerp2(v00, v10, v01, v11, xs[k], ys[k]);
+            }
+            for &v in &values[..n] {
+                sum += v;
+            }
+            if n < CHUNK {
+                break;
+            }
+        }
+        sum
+    }
+
+    /// The stored values of the cells `c`, `+x`, `+y`, `+x+y`, across tile borders.
+    #[inline(never)]
+    fn corners_across_tiles(&self, c: CellIndex) -> [f32; 4] {
+        [
+            self.raw(c),
+            self.raw(CellIndex::new(c.x + 1, c.y)),
+            self.raw(CellIndex::new(c.x, c.y + 1)),
+            self.raw(CellIndex::new(c.x + 1, c.y + 1)),
+        ]
+    }
+
+    /// [`sample`](Self::sample) where the four cells around the point are in different
+    /// tiles.
+    #[inline(never)]
+    fn sample_across_tiles(&self, c: CellIndex, ax: f32, ay: f32) -> f32 {
+        let [v00, v10, v01, v11] = self.corners_across_tiles(c);
+        lerp2(v00, v10, v01, v11, ax, ay)
     }
 
     /// Number of field tiles that exist.
@@ -413,6 +525,50 @@ mod tests {
                 let c = CellIndex::new(x, y);
                 assert_eq!(a.value(c), b.value(c), "field differs at {c:?}");
             }
+        }
+    }
+
+    #[test]
+    fn the_chunked_sum_equals_sampling_point_by_point_in_order() {
+        let mut g = grid();
+        let mut scratch = InsertScratch::default();
+        // Walls across several tiles, with unobserved tiles around them.
+        let beams: Vec<WorldBeam> = (0..400)
+            .map(|i| WorldBeam {
+                end: Point2::new(-4.0 + 0.02 * i as f64, 3.3 + 0.5 * ((i / 50) % 2) as f64),
+                hit: true,
+            })
+            .collect();
+        g.insert_scan(Point2::new(0.0, 0.0), &beams, &mut scratch)
+            .unwrap();
+        let f = LikelihoodField::from_grid(&g, &FieldConfig::default());
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let points: Vec<(f32, f32)> = (0..300)
+            .map(|_| (rng.gen_range(-100.0..100.0), rng.gen_range(50.0..90.0)))
+            .chain((0..100).map(|i| (63.5 + 0.01 * i as f32, 63.9 + 0.002 * i as f32)))
+            .collect();
+        for n in [0, 1, 63, 64, 65, 200, 400] {
+            let mut one_by_one = 0.0f32;
+            for &(x, y) in &points[..n] {
+                one_by_one += f.sample(x, y);
+            }
+            assert_eq!(
+                f.sum_samples(points[..n].iter().copied()),
+                one_by_one,
+                "n = {n}"
+            );
+        }
+        assert!(f.sum_samples(points.iter().copied()) > 1.0);
+    }
+
+    #[test]
+    fn the_cell_split_is_floor_and_fraction() {
+        for x in [
+            -1.0e6f32, -3.5, -2.0, -0.75, -1.0e-7, 0.0, 0.25, 0.5, 1.5, 2.5, 99.999, 1.0e6,
+        ] {
+            let (i, a) = floor_split(x);
+            assert_eq!(i as f32, x.floor(), "{x}");
+            assert_eq!(a, x - x.floor(), "{x}");
         }
     }
 
