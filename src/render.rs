@@ -2,7 +2,9 @@
 //! any resolution. The particle filter's final map and `gridslam render` both use this.
 
 use crate::geometry::Pose2;
-use crate::grid::{GridError, GridGeometry, InsertScratch, LogOddsConfig, MapLimits, TiledGrid};
+use crate::grid::{
+    GridError, GridGeometry, InsertScratch, LogOddsConfig, MapLimits, TiledGrid, WorldBeam,
+};
 use crate::log::Scan;
 use crate::matching::PreparedScan;
 use serde::{Deserialize, Serialize};
@@ -86,20 +88,50 @@ pub fn render_scans<'a>(
     scans: impl Iterator<Item = (usize, &'a Scan, Pose2)>,
     cfg: &RenderConfig,
 ) -> Result<TiledGrid, RenderError> {
-    let geometry =
-        GridGeometry::new(cfg.resolution_m).ok_or(RenderError::Resolution(cfg.resolution_m))?;
-    let mut grid = TiledGrid::new(geometry, &cfg.sensor, cfg.limits);
-    let mut scratch = InsertScratch::default();
-    let mut beams = Vec::new();
+    let mut renderer = MapRenderer::new(cfg)?;
     for (index, scan, pose) in scans {
-        let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
-        let origin = prepared.world_beams(pose, &mut beams);
-        grid.insert_scan(origin, &beams, &mut scratch)
+        renderer.insert(index, scan, pose)?;
+    }
+    Ok(renderer.finish())
+}
+
+/// A map rendered one scan at a time, for scans that are not all in memory at once:
+/// inserting the same scans in the same order gives the grid [`render_scans`] gives.
+pub struct MapRenderer {
+    grid: TiledGrid,
+    scratch: InsertScratch,
+    beams: Vec<WorldBeam>,
+    max_usable_range_m: f64,
+}
+
+impl MapRenderer {
+    /// An empty map with `cfg`.
+    pub fn new(cfg: &RenderConfig) -> Result<MapRenderer, RenderError> {
+        let geometry =
+            GridGeometry::new(cfg.resolution_m).ok_or(RenderError::Resolution(cfg.resolution_m))?;
+        Ok(MapRenderer {
+            grid: TiledGrid::new(geometry, &cfg.sensor, cfg.limits),
+            scratch: InsertScratch::default(),
+            beams: Vec::new(),
+            max_usable_range_m: cfg.max_usable_range_m,
+        })
+    }
+
+    /// Inserts `scan` (scan `index` of the log, named in errors) at `pose`.
+    pub fn insert(&mut self, index: usize, scan: &Scan, pose: Pose2) -> Result<(), RenderError> {
+        let prepared = PreparedScan::new(scan, self.max_usable_range_m, 0);
+        let origin = prepared.world_beams(pose, &mut self.beams);
+        self.grid
+            .insert_scan(origin, &self.beams, &mut self.scratch)
             .map_err(|source| RenderError::Grid {
                 index,
                 line: scan.line,
                 source,
-            })?;
+            })
     }
-    Ok(grid)
+
+    /// The map.
+    pub fn finish(self) -> TiledGrid {
+        self.grid
+    }
 }

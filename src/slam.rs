@@ -3,14 +3,14 @@
 //! scan against it ([`crate::check`]).
 
 use crate::backend::{close_loops, BackendError, BackendOutput, SensorSettings};
-use crate::check::{check_map, CheckError, CheckReport};
+use crate::check::{check_map, CheckError, CheckReport, ScanChecker};
 use crate::export::StampedPose;
 use crate::filter::{Mapper, MapperConfig, MapperError, StepStats};
 use crate::geometry::{wrap_angle, Pose2};
 use crate::grid::TiledGrid;
-use crate::log::Scan;
+use crate::log::{LogError, Scan, Scans};
 use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
-use crate::render::{render_map, render_scans, RenderConfig, RenderError};
+use crate::render::{render_map, render_scans, MapRenderer, RenderConfig, RenderError};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -30,6 +30,9 @@ pub enum SlamError {
     /// The back end failed.
     #[error(transparent)]
     Backend(#[from] BackendError),
+    /// Reading the log again for a later pass failed.
+    #[error(transparent)]
+    Log(#[from] LogError),
     /// No scans were given.
     #[error("no scans to map")]
     NoScans,
@@ -64,13 +67,16 @@ impl SlamOutput {
     /// Every scan's pose stamped with the scan's (ipc) timestamp, in log order: the
     /// trajectory a TUM file holds. `scans` are the scans that were mapped.
     pub fn stamped_poses(&self, scans: &[Scan]) -> Vec<StampedPose> {
+        self.stamped_at(Scans::Memory(scans))
+    }
+
+    /// [`SlamOutput::stamped_poses`] of any [`Scans`].
+    pub fn stamped_at(&self, scans: Scans<'_>) -> Vec<StampedPose> {
         scans
-            .iter()
+            .timestamps()
+            .into_iter()
             .zip(&self.poses)
-            .map(|(s, &pose)| StampedPose {
-                timestamp_s: s.timestamp_s,
-                pose,
-            })
+            .map(|(timestamp_s, &pose)| StampedPose { timestamp_s, pose })
             .collect()
     }
 
@@ -110,26 +116,27 @@ pub struct Timings {
 ///
 /// When the odometry drifted or reversed between `j` and `n`, the second follows the
 /// scans; when it jumped once, the first is right up to the jump. The refinement tries
-/// both. Scans after the last processed one follow the odometry in both.
+/// both. Scans after the last processed one follow the odometry in both. `odometry` is
+/// every scan's odometry pose.
 pub fn poses_from_odometry(
-    scans: &[Scan],
+    odometry: &[Pose2],
     processed: &[(usize, Pose2)],
 ) -> (Vec<Pose2>, Vec<Pose2>) {
-    let mut by_odometry = Vec::with_capacity(scans.len());
-    let mut interpolated = Vec::with_capacity(scans.len());
+    let mut by_odometry = Vec::with_capacity(odometry.len());
+    let mut interpolated = Vec::with_capacity(odometry.len());
     let mut next = 0;
     let mut anchor: Option<(usize, Pose2)> = None;
-    for (k, scan) in scans.iter().enumerate() {
+    for (k, &scan_odometry) in odometry.iter().enumerate() {
         while next < processed.len() && processed[next].0 <= k {
             anchor = Some(processed[next]);
             next += 1;
         }
         let (odo, interp) = match anchor {
             Some((j, p)) => {
-                let odo = p.compose(scans[j].odometry.between(scan.odometry));
+                let odo = p.compose(odometry[j].between(scan_odometry));
                 let interp = match processed.get(next) {
                     Some(&(n, pn)) if k > j => {
-                        let predicted = p.compose(scans[j].odometry.between(scans[n].odometry));
+                        let predicted = p.compose(odometry[j].between(odometry[n]));
                         let share = (k - j) as f64 / (n - j) as f64;
                         Pose2::new(
                             odo.x + share * (pn.x - predicted.x),
@@ -141,7 +148,7 @@ pub fn poses_from_odometry(
                 };
                 (odo, interp)
             }
-            None => (scan.odometry, scan.odometry),
+            None => (scan_odometry, scan_odometry),
         };
         by_odometry.push(odo);
         interpolated.push(interp);
@@ -163,17 +170,29 @@ pub fn refine_poses(
     cfg: &MapperConfig,
 ) -> Vec<Pose2> {
     let field = LikelihoodField::from_grid(grid, &cfg.field);
+    refine_on_field(scans, poses, alternatives, &field, cfg)
+}
+
+/// [`refine_poses`] against a field already built (the refinement of a log read run by
+/// run builds it once).
+fn refine_on_field(
+    scans: &[Scan],
+    poses: &[Pose2],
+    alternatives: &[Pose2],
+    field: &LikelihoodField,
+    cfg: &MapperConfig,
+) -> Vec<Pose2> {
     scans
         .par_iter()
         .zip(poses.par_iter().zip(alternatives.par_iter()))
         .map(|(scan, (&start, &alt))| {
             let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
-            let m = hill_climb(&field, start, &prepared.hits, &cfg.matcher);
+            let m = hill_climb(field, start, &prepared.hits, &cfg.matcher);
             let d = start.between(alt);
             if d.translation_norm() < SAME_START.0 && d.theta.abs() < SAME_START.1 {
                 return m.pose;
             }
-            let a = hill_climb(&field, alt, &prepared.hits, &cfg.matcher);
+            let a = hill_climb(field, alt, &prepared.hits, &cfg.matcher);
             if a.score > m.score {
                 a.pose
             } else {
@@ -226,24 +245,55 @@ pub fn map_scans_cancellable(
     progress: &mut dyn FnMut(usize),
     cancel: &AtomicBool,
 ) -> Result<SlamOutput, SlamError> {
+    map_log_cancellable(
+        Scans::Memory(scans),
+        cfg,
+        map_resolution_m,
+        progress,
+        cancel,
+    )
+}
+
+/// [`map_scans_cancellable`] on scans in memory or on a log file read again for each pass:
+/// the filter's pass (which keeps the processed scans the back end needs), one pass per
+/// refinement pass (each refines the scans and renders the next map from them as they
+/// come) and one for the check. From a file, memory holds the maps and a few bytes per
+/// scan, not the ranges; both give the same result.
+pub fn map_log_cancellable(
+    scans: Scans<'_>,
+    cfg: &MapperConfig,
+    map_resolution_m: f64,
+    progress: &mut dyn FnMut(usize),
+    cancel: &AtomicBool,
+) -> Result<SlamOutput, SlamError> {
     if scans.is_empty() {
         return Err(SlamError::NoScans);
     }
+    let n = scans.len();
     let mut timings = Timings::default();
     let t0 = Instant::now();
     let mut mapper = Mapper::new(cfg.clone())?;
-    for (i, scan) in scans.iter().enumerate() {
-        if cancel.load(Ordering::Relaxed) {
-            return Err(SlamError::Cancelled(i));
+    // The best particle's trajectory holds every processed scan, so `kept` lines up with it.
+    let keep = cfg.backend.enabled && scans.is_file();
+    let mut kept: Vec<Scan> = Vec::new();
+    scans.for_each_chunk(&mut |first, chunk: &[Scan]| -> Result<(), SlamError> {
+        for (k, scan) in chunk.iter().enumerate() {
+            if cancel.load(Ordering::Relaxed) {
+                return Err(SlamError::Cancelled(first + k));
+            }
+            if mapper.process(scan)?.is_some() && keep {
+                kept.push(scan.clone());
+            }
+            progress(first + k + 1);
         }
-        mapper.process(scan)?;
-        progress(i + 1);
-    }
+        Ok(())
+    })?;
     let stats = mapper.stats().to_vec();
     let odometry_glitches = mapper.odometry_glitches();
     let best = mapper.into_best().ok_or(SlamError::NoScans)?;
     let processed = best.trajectory.to_vec();
-    let (mut by_odometry, mut poses) = poses_from_odometry(scans, &processed);
+    let odometry = scans.odometry();
+    let (mut by_odometry, mut poses) = poses_from_odometry(&odometry, &processed);
     timings.filter_s = t0.elapsed().as_secs_f64();
     let render_cfg = |resolution_m| RenderConfig::of_mapper(cfg, resolution_m);
     // Back end: optimise the processed poses over loop closures; the skipped scans follow
@@ -251,19 +301,27 @@ pub fn map_scans_cancellable(
     let t_backend = Instant::now();
     let mut grid = best.grid;
     let backend = if cfg.backend.enabled {
+        let node_scans: Vec<&Scan> = match scans {
+            Scans::Memory(s) => processed.iter().map(|&(i, _)| &s[i]).collect(),
+            Scans::File(_) => kept.iter().collect(),
+        };
         let settings = SensorSettings {
             max_usable_range_m: cfg.max_usable_range_m,
             sensor: cfg.sensor,
             limits: cfg.limits,
             matcher: cfg.matcher,
         };
-        let out = close_loops(scans, &processed, &cfg.backend, &settings)?;
+        let out = close_loops(&node_scans, &processed, &cfg.backend, &settings)?;
         if out.changed {
-            (by_odometry, poses) = poses_from_odometry(scans, &out.processed);
+            (by_odometry, poses) = poses_from_odometry(&odometry, &out.processed);
             if cfg.refine.enabled {
                 // The particle's map again, but at the optimised poses: the processed
                 // scans only (the skipped ones are not matched yet and would blur it).
-                let processed_scans = out.processed.iter().map(|&(i, p)| (i, &scans[i], p));
+                let processed_scans = out
+                    .processed
+                    .iter()
+                    .zip(&node_scans)
+                    .map(|(&(i, p), &s)| (i, s, p));
                 grid = render_scans(processed_scans, &render_cfg(cfg.resolution_m))?;
             }
         }
@@ -271,32 +329,81 @@ pub fn map_scans_cancellable(
     } else {
         None
     };
+    drop(kept);
+    drop(odometry);
     timings.backend_s = t_backend.elapsed().as_secs_f64();
+    // Refinement: each pass matches every scan against `grid` and renders the next map
+    // from the refined poses, at the matching resolution, or the map's after the last.
     let t1 = Instant::now();
-    if cfg.refine.enabled {
-        for pass in 0..cfg.refine.passes.max(1) {
-            if cancel.load(Ordering::Relaxed) {
-                return Err(SlamError::Cancelled(scans.len()));
-            }
-            if pass > 0 {
-                grid = render_map(scans, &poses, &render_cfg(cfg.resolution_m))?;
-            }
+    let mut render_s = 0.0;
+    let passes = if cfg.refine.enabled {
+        cfg.refine.passes.max(1)
+    } else {
+        0
+    };
+    let mut map = None;
+    for pass in 0..passes {
+        if cancel.load(Ordering::Relaxed) {
+            return Err(SlamError::Cancelled(n));
+        }
+        let last = pass + 1 == passes;
+        let field = LikelihoodField::from_grid(&grid, &cfg.field);
+        let resolution_m = if last {
+            map_resolution_m
+        } else {
+            cfg.resolution_m
+        };
+        let mut next = MapRenderer::new(&render_cfg(resolution_m))?;
+        let mut refined = Vec::with_capacity(n);
+        scans.for_each_chunk(&mut |first, chunk: &[Scan]| -> Result<(), SlamError> {
+            let run = first..first + chunk.len();
             // The first pass also tries the odometry-only starts; later passes start from
             // the refined poses alone.
             let alternatives = if pass == 0 { &by_odometry } else { &poses };
-            poses = refine_poses(scans, &poses, alternatives, &grid, cfg);
+            let part = refine_on_field(chunk, &poses[run.clone()], &alternatives[run], &field, cfg);
+            let t = Instant::now();
+            for (k, (scan, &pose)) in chunk.iter().zip(&part).enumerate() {
+                next.insert(first + k, scan, pose)?;
+            }
+            render_s += t.elapsed().as_secs_f64();
+            refined.extend(part);
+            Ok(())
+        })?;
+        poses = refined;
+        if last {
+            map = Some(next.finish());
+        } else {
+            grid = next.finish();
         }
     }
-    timings.refine_s = t1.elapsed().as_secs_f64();
+    drop(grid);
+    timings.refine_s = t1.elapsed().as_secs_f64() - render_s;
     let t2 = Instant::now();
-    let map = render_map(scans, &poses, &render_cfg(map_resolution_m))?;
-    timings.render_s = t2.elapsed().as_secs_f64();
+    let map = match map {
+        Some(m) => m,
+        None => {
+            let mut renderer = MapRenderer::new(&render_cfg(map_resolution_m))?;
+            scans.for_each_chunk(&mut |first, chunk: &[Scan]| -> Result<(), SlamError> {
+                for (k, scan) in chunk.iter().enumerate() {
+                    renderer.insert(first + k, scan, poses[first + k])?;
+                }
+                Ok(())
+            })?;
+            renderer.finish()
+        }
+    };
+    timings.render_s = render_s + t2.elapsed().as_secs_f64();
     let t3 = Instant::now();
-    let check = cfg
-        .check
-        .enabled
-        .then(|| check_map(scans, &poses, &map, cfg.max_usable_range_m, &cfg.check))
-        .transpose()?;
+    let check = if cfg.check.enabled {
+        let mut checker = ScanChecker::new(&map, cfg.max_usable_range_m, &cfg.check);
+        scans.for_each_chunk(&mut |first, chunk: &[Scan]| -> Result<(), SlamError> {
+            checker.add(chunk, &poses[first..first + chunk.len()]);
+            Ok(())
+        })?;
+        Some(checker.finish(&scans.timestamps(), &poses, &cfg.check)?)
+    } else {
+        None
+    };
     timings.check_s = t3.elapsed().as_secs_f64();
     Ok(SlamOutput {
         check,

@@ -128,6 +128,49 @@ fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
 }
 
 #[test]
+fn a_log_read_again_from_the_file_maps_as_the_one_held_in_memory() {
+    // The faults log closes loops, so the back end's kept scans are used too.
+    let tmp = tempfile::tempdir().unwrap();
+    let log = maps("faults").join("log.clf.gz");
+    let run = |name: &str, extra: &[&str]| {
+        let out = tmp.path().join(name);
+        gridslam()
+            .args(["map", "--seed", "3", "--particles", "6", "-o"])
+            .arg(&out)
+            .args(extra)
+            .arg(&log)
+            .assert()
+            .success();
+        out
+    };
+    let memory = run("memory", &["-q"]);
+    let streamed = run("streamed", &["--scan-memory", "0", "-j", "1"]);
+    let streamed2 = run("streamed2", &["-q", "--scan-memory", "0", "-j", "2"]);
+    let stats = |dir: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("stats.json")).unwrap()).unwrap()
+    };
+    assert_eq!(stats(&memory)["scans_in_memory"], true);
+    assert_eq!(stats(&streamed)["scans_in_memory"], false);
+    assert!(
+        stats(&memory)["backend"]["closures_accepted"]
+            .as_u64()
+            .unwrap()
+            > 0,
+        "the test needs a run whose back end changed the poses"
+    );
+    for dir in [&streamed, &streamed2] {
+        for f in ["map.pgm", "map.yaml", "map.png", "trajectory.tum"] {
+            assert!(
+                std::fs::read(memory.join(f)).unwrap() == std::fs::read(dir.join(f)).unwrap(),
+                "{f} differs between the run in memory and {}",
+                dir.display()
+            );
+        }
+        assert_eq!(stats(&memory)["check"], stats(dir)["check"]);
+    }
+}
+
+#[test]
 fn an_existing_output_directory_needs_force() {
     let tmp = tempfile::tempdir().unwrap();
     let log = short_office_log(tmp.path(), 200);

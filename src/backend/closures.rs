@@ -102,9 +102,9 @@ pub struct SensorSettings {
 /// Matches every candidate; `None` where nothing in the window reached `cfg.min_score`.
 /// Submaps are rendered one at a time per worker, only when some candidate needs them,
 /// and dropped after their candidates are matched. The result is in candidate order and
-/// does not depend on the thread count.
+/// does not depend on the thread count. `node_scans[k]` is the scan of `nodes[k]`.
 pub fn match_candidates(
-    scans: &[Scan],
+    node_scans: &[&Scan],
     nodes: &[(usize, Pose2)],
     submaps: &[Submap],
     candidates: &[Candidate],
@@ -121,7 +121,7 @@ pub fn match_candidates(
         .map(|(s, members)| {
             let grids = render_submap(
                 &submaps[*s],
-                scans,
+                node_scans,
                 nodes,
                 cfg,
                 settings.max_usable_range_m,
@@ -132,9 +132,9 @@ pub fn match_candidates(
                 .iter()
                 .map(|&k| {
                     let c = candidates[k];
-                    let (scan_index, pose) = nodes[c.node];
+                    let (_, pose) = nodes[c.node];
                     let hits = PreparedScan::new(
-                        &scans[scan_index],
+                        node_scans[c.node],
                         settings.max_usable_range_m,
                         cfg.beam_skip,
                     )

@@ -111,9 +111,9 @@ fn sigmas(edge: &Edge, nodes: &[Pose2]) -> f64 {
 }
 
 /// Runs the back end on the filter's processed poses `processed` (`(scan index, pose)`,
-/// in scan order) of `scans`.
+/// in scan order); `node_scans[k]` is the scan of `processed[k]`.
 pub fn close_loops(
-    scans: &[Scan],
+    node_scans: &[&Scan],
     processed: &[(usize, Pose2)],
     cfg: &BackendConfig,
     settings: &SensorSettings,
@@ -139,7 +139,7 @@ pub fn close_loops(
     let candidates = find_candidates(processed, &path_m, &submaps, cfg);
     stats.closures_considered = candidates.len();
     let found: Vec<ClosureMatch> =
-        match_candidates(scans, processed, &submaps, &candidates, cfg, settings)?
+        match_candidates(node_scans, processed, &submaps, &candidates, cfg, settings)?
             .into_iter()
             .flatten()
             .collect();

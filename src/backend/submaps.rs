@@ -53,7 +53,7 @@ pub struct SubmapGrids {
 /// trajectory) and precomputes its search grids.
 pub fn render_submap(
     submap: &Submap,
-    scans: &[Scan],
+    node_scans: &[&Scan],
     nodes: &[(usize, Pose2)],
     cfg: &BackendConfig,
     max_usable_range_m: f64,
@@ -69,7 +69,8 @@ pub fn render_submap(
     let grid = render_scans(
         nodes[submap.first..=submap.last]
             .iter()
-            .map(|&(i, pose)| (i, &scans[i], pose)),
+            .zip(&node_scans[submap.first..=submap.last])
+            .map(|(&(i, pose), &scan)| (i, scan, pose)),
         &render_cfg,
     )?;
     let field = LikelihoodField::from_grid(

@@ -163,41 +163,86 @@ pub fn check_map(
             poses: poses.len(),
         });
     }
-    if scans.is_empty() {
-        return Err(CheckError::NoScans);
-    }
-    let tolerance = Tolerance::new(cfg, map.geometry().resolution_m());
-    let counts: Vec<BeamCounts> = scans
-        .par_iter()
-        .zip(poses.par_iter())
-        .map_init(Vec::new, |beams, (scan, &pose)| {
-            let prepared = PreparedScan::new(scan, max_usable_range_m, 0);
-            scan_agreement(map, &prepared, pose, &tolerance, beams)
-        })
-        .collect();
+    let mut checker = ScanChecker::new(map, max_usable_range_m, cfg);
+    checker.add(scans, poses);
     let timestamps: Vec<f64> = scans.iter().map(|s| s.timestamp_s).collect();
-    let (baseline, _, stretches) = stretches::find_stretches(&counts, &timestamps, poses, cfg);
-    let total = counts.iter().fold(BeamCounts::default(), |s, &c| s + c);
-    Ok(CheckReport {
-        beams: total.beams,
-        agreement: total.agreement(),
-        endpoint_agreement: total.endpoint_share(),
-        see_through: total.through_share(),
-        baseline,
-        log_start_s: timestamps[0],
-        stretches,
-        scans: counts
-            .iter()
-            .zip(&timestamps)
-            .map(|(c, &timestamp_s)| ScanCheck {
-                timestamp_s,
-                beams: c.beams,
-                endpoint_agreement: c.endpoint_share(),
-                see_through: c.through_share(),
-                agreement: c.agreement(),
+    checker.finish(&timestamps, poses, cfg)
+}
+
+/// [`check_map`] for scans that are not all in memory at once: add them run by run, in
+/// log order, then finish with every scan's timestamp and pose.
+pub struct ScanChecker<'a> {
+    map: &'a TiledGrid,
+    max_usable_range_m: f64,
+    tolerance: Tolerance,
+    counts: Vec<BeamCounts>,
+}
+
+impl<'a> ScanChecker<'a> {
+    /// A check against `map`, rendered with `max_usable_range_m`.
+    pub fn new(map: &'a TiledGrid, max_usable_range_m: f64, cfg: &CheckConfig) -> Self {
+        ScanChecker {
+            map,
+            max_usable_range_m,
+            tolerance: Tolerance::new(cfg, map.geometry().resolution_m()),
+            counts: Vec::new(),
+        }
+    }
+
+    /// Checks the next `scans` at their `poses` (in parallel; as many of each).
+    pub fn add(&mut self, scans: &[Scan], poses: &[Pose2]) {
+        let (map, range, tolerance) = (self.map, self.max_usable_range_m, &self.tolerance);
+        let counts: Vec<BeamCounts> = scans
+            .par_iter()
+            .zip(poses.par_iter())
+            .map_init(Vec::new, |beams, (scan, &pose)| {
+                let prepared = PreparedScan::new(scan, range, 0);
+                scan_agreement(map, &prepared, pose, tolerance, beams)
             })
-            .collect(),
-    })
+            .collect();
+        self.counts.extend(counts);
+    }
+
+    /// The report over all scans added, given each one's timestamp and pose.
+    pub fn finish(
+        self,
+        timestamps: &[f64],
+        poses: &[Pose2],
+        cfg: &CheckConfig,
+    ) -> Result<CheckReport, CheckError> {
+        let counts = self.counts;
+        if counts.len() != poses.len() || timestamps.len() != poses.len() {
+            return Err(CheckError::CountMismatch {
+                scans: counts.len(),
+                poses: poses.len(),
+            });
+        }
+        if counts.is_empty() {
+            return Err(CheckError::NoScans);
+        }
+        let (baseline, _, stretches) = stretches::find_stretches(&counts, timestamps, poses, cfg);
+        let total = counts.iter().fold(BeamCounts::default(), |s, &c| s + c);
+        Ok(CheckReport {
+            beams: total.beams,
+            agreement: total.agreement(),
+            endpoint_agreement: total.endpoint_share(),
+            see_through: total.through_share(),
+            baseline,
+            log_start_s: timestamps[0],
+            stretches,
+            scans: counts
+                .iter()
+                .zip(timestamps)
+                .map(|(c, &timestamp_s)| ScanCheck {
+                    timestamp_s,
+                    beams: c.beams,
+                    endpoint_agreement: c.endpoint_share(),
+                    see_through: c.through_share(),
+                    agreement: c.agreement(),
+                })
+                .collect(),
+        })
+    }
 }
 
 /// Stretches listed by name in the summary line; the rest are counted.

@@ -133,6 +133,11 @@ pub struct FilterFlags {
     /// Largest memory of all particles' maps together, MiB (default 8192).
     #[arg(long, value_name = "MIB")]
     pub max_map_memory: Option<f64>,
+    /// A log whose scans take more than this is not held in memory: the refinement, the
+    /// render and the check read it again from the file (CARMEN logs; same result), MiB
+    /// (default 256; 0: always read again).
+    #[arg(long, value_name = "MIB")]
+    pub scan_memory: Option<f64>,
     #[command(flatten)]
     pub backend: BackendFlags,
 }
@@ -364,6 +369,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("check.merge_gap_scans", "--check-merge-gap"),
     ("limits.max_extent_m", "--max-extent"),
     ("limits.max_map_memory_mib", "--max-map-memory"),
+    ("scan_memory_mib", "--scan-memory"),
     ("backend.submap_length_m", "--submap-length"),
     ("backend.resolution_m", "--closure-resolution"),
     ("backend.field_sigma_m", "--closure-field-sigma"),
@@ -441,6 +447,7 @@ impl FilterFlags {
         set!(self.field_sigma, cfg.field.sigma_m);
         set!(self.max_extent, cfg.limits.max_extent_m);
         set!(self.max_map_memory, cfg.limits.max_map_memory_mib);
+        set!(self.scan_memory, cfg.scan_memory_mib);
         set!(self.gaussian_temperature, cfg.gaussian.temperature);
         set!(self.wide_window, cfg.wide.linear_window_m);
         set!(self.wide_step_factor, cfg.wide.step_factor);

@@ -5,7 +5,7 @@ use clap::Args;
 use gridslam::geometry::Pose2;
 use gridslam::log::ros::BagOptions;
 use gridslam::log::{
-    detect_no_return_range, read_log, set_max_range, LogStats, NoReturnMarker, ReaderOptions, Scan,
+    load_scans, LoadedScans, LogStats, NoReturnMarker, ReaderOptions, Scan, ScanLog,
 };
 use std::path::Path;
 
@@ -93,7 +93,25 @@ pub struct LoadedLog {
 }
 
 impl InputFlags {
+    /// The whole log in memory.
     pub fn load(&self, path: &Path) -> Result<LoadedLog> {
+        let loaded = self.load_within(path, u64::MAX)?;
+        let ScanLog::Memory(scans) = loaded.scans else {
+            anyhow::bail!(
+                "reading log '{}': it does not fit in memory",
+                path.display()
+            );
+        };
+        Ok(LoadedLog {
+            scans,
+            stats: loaded.stats,
+            marker: loaded.marker,
+        })
+    }
+
+    /// The log, in memory if its scans take at most `memory_bytes`, else a file read again
+    /// for each pass.
+    pub fn load_within(&self, path: &Path, memory_bytes: u64) -> Result<LoadedScans> {
         if let Some(m) = self.max_range {
             anyhow::ensure!(
                 m.is_finite() && m > 0.0,
@@ -105,21 +123,7 @@ impl InputFlags {
             ..ReaderOptions::default()
         };
         let bag = self.bag.options()?;
-        let (mut scans, _params, stats) = read_log(path, &opts, &bag)
-            .with_context(|| format!("reading log '{}'", path.display()))?;
-        let mut marker = None;
-        if let Some(m) = self.max_range {
-            set_max_range(&mut scans, m);
-        } else if let Some(found) = detect_no_return_range(&scans) {
-            if scans.iter().any(|s| found.range_m < s.geometry.max_range_m) {
-                set_max_range(&mut scans, found.range_m);
-                marker = Some(found);
-            }
-        }
-        Ok(LoadedLog {
-            scans,
-            stats,
-            marker,
-        })
+        load_scans(path, &opts, &bag, self.max_range, memory_bytes)
+            .with_context(|| format!("reading log '{}'", path.display()))
     }
 }

@@ -11,9 +11,9 @@ use gridslam::check::CheckReport;
 use gridslam::export::{poses_for_scans, read_tum};
 use gridslam::export::{PreviewLink, CLOSURE_RGB, REJECTED_CLOSURE_RGB};
 use gridslam::filter::{MapperConfig, StepStats};
-use gridslam::log::{LogStats, NoReturnMarker};
+use gridslam::log::{LogStats, NoReturnMarker, ScanLog, Scans};
 use gridslam::output::OutputDir;
-use gridslam::slam::{check_trajectory, map_scans_cancellable, SlamError, Timings};
+use gridslam::slam::{check_trajectory, map_log_cancellable, SlamError, Timings};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -80,6 +80,9 @@ struct RunStats<'a> {
     threads: usize,
     refined: bool,
     loop_closure: bool,
+    /// False when the log's scans exceeded `scan_memory_mib` and each later stage read
+    /// them again from the file.
+    scans_in_memory: bool,
     backend: Option<&'a BackendStats>,
     no_return_marker_m: Option<f64>,
     timings: Timings,
@@ -154,7 +157,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
     if let Some(tum) = &args.check_only {
         return check_only(args, &cfg, map_resolution, tum, &out);
     }
-    let log = args.input.load(&args.log)?;
+    let log = args.input.load_within(&args.log, cfg.scan_memory_bytes())?;
     if let Some(NoReturnMarker {
         range_m, readings, ..
     }) = log.marker
@@ -165,12 +168,19 @@ pub fn run(args: &MapArgs) -> Result<()> {
             );
         }
     }
+    if let (false, ScanLog::File(_)) = (args.quiet, &log.scans) {
+        eprintln!(
+            "the log's scans take more than {} MiB: each later stage reads them again from \
+             the file (--scan-memory)",
+            cfg.scan_memory_mib
+        );
+    }
     let read_s = t_start.elapsed().as_secs_f64();
     let bar = progress_bar(log.scans.len() as u64, "scans", args.quiet);
     let mut samples = Vec::new();
     let cancel = super::interrupt::flag();
-    let output = map_scans_cancellable(
-        &log.scans,
+    let output = map_log_cancellable(
+        Scans::from(&log.scans),
         &cfg,
         map_resolution,
         &mut |done| {
@@ -196,7 +206,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
     })?;
     bar.finish_and_clear();
     let t_write = Instant::now();
-    let stamped = output.stamped_poses(&log.scans);
+    let stamped = output.stamped_at(Scans::from(&log.scans));
     let image = output.map.to_image(10);
     out.write_trajectory(&stamped)?;
     let marked = output
@@ -231,6 +241,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
         threads: rayon::current_num_threads(),
         refined: cfg.refine.enabled,
         loop_closure: cfg.backend.enabled,
+        scans_in_memory: matches!(log.scans, ScanLog::Memory(_)),
         backend: output.backend.as_ref().map(|b| &b.stats),
         no_return_marker_m: log.marker.map(|m| m.range_m),
         timings: output.timings,

@@ -61,6 +61,10 @@ pub struct MapperConfig {
     /// The back end between the filter and the refinement: submaps, loop closures and
     /// pose-graph optimisation.
     pub backend: BackendConfig,
+    /// A CARMEN log whose scans take more memory than this is not held in memory: the
+    /// refinement, the render and the check read it again from the file, MiB (0: always
+    /// read again). The result is the same either way.
+    pub scan_memory_mib: f64,
 }
 
 /// Refinement of the final trajectory: every scan (processed or not) is matched against
@@ -107,6 +111,7 @@ impl Default for MapperConfig {
             gaussian: GaussianConfig::default(),
             check: crate::check::CheckConfig::default(),
             backend: BackendConfig::default(),
+            scan_memory_mib: 256.0,
         }
     }
 }
@@ -117,6 +122,11 @@ impl Default for MapperConfig {
 pub struct ConfigError(pub String);
 
 impl MapperConfig {
+    /// [`MapperConfig::scan_memory_mib`] in bytes.
+    pub fn scan_memory_bytes(&self) -> u64 {
+        (self.scan_memory_mib * 1024.0 * 1024.0) as u64
+    }
+
     /// Checks every value; the error names the config key and the allowed range.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let e = |s: String| Err(ConfigError(s));
@@ -146,6 +156,12 @@ impl MapperConfig {
             self.limits.max_map_memory_mib,
             1.0e7,
         )?;
+        if !(self.scan_memory_mib.is_finite() && (0.0..=1.0e7).contains(&self.scan_memory_mib)) {
+            return e(format!(
+                "scan_memory_mib is {}, must lie in [0, 10000000]",
+                self.scan_memory_mib
+            ));
+        }
         if self.refine.passes > 10 {
             return e(format!(
                 "refine.passes is {}, must lie in [0, 10]",

@@ -83,6 +83,22 @@ pub enum LogError {
         /// The file, as given.
         file: String,
     },
+
+    /// A file read again for a later pass no longer holds the scans of the first read.
+    #[error(
+        "'{file}' line {line}: the log changed while it was being mapped ({detail}); map a \
+         copy that nothing writes to"
+    )]
+    ChangedBetweenPasses {
+        /// The file, as given.
+        file: String,
+        /// The line of the re-read where it differs.
+        line: u64,
+        /// Index of the first scan that differs.
+        index: usize,
+        /// What differs.
+        detail: String,
+    },
 }
 
 impl From<super::ros::RosError> for LogError {
@@ -97,6 +113,7 @@ impl LogError {
         match self {
             LogError::BadLine { line, .. } | LogError::TruncatedLine { line, .. } => Some(*line),
             LogError::Io { line, .. } | LogError::CorruptStream { line, .. } => Some(*line),
+            LogError::ChangedBetweenPasses { line, .. } => Some(*line),
             LogError::Open { .. } | LogError::NoScans { .. } | LogError::Ros(_) => None,
         }
     }

@@ -19,32 +19,66 @@ pub struct NoReturnMarker {
 /// 0.05 % of all readings) to be a "no return" marker rather than a measurement. Only
 /// finite positive readings count.
 pub fn detect_no_return_range(scans: &[Scan]) -> Option<NoReturnMarker> {
-    let mut max = f64::NEG_INFINITY;
-    let mut count = 0u64;
-    let mut total = 0u64;
-    for s in scans {
-        for &r in &s.ranges {
+    let mut counter = NoReturnCounter::default();
+    scans.iter().for_each(|s| counter.add(s));
+    counter.marker()
+}
+
+/// [`detect_no_return_range`] one scan at a time, for a log that is not held in memory.
+#[derive(Debug, Clone, Copy)]
+pub struct NoReturnCounter {
+    max: f64,
+    count: u64,
+    total: u64,
+    largest_max_range_m: f64,
+}
+
+impl Default for NoReturnCounter {
+    fn default() -> Self {
+        NoReturnCounter {
+            max: f64::NEG_INFINITY,
+            count: 0,
+            total: 0,
+            largest_max_range_m: f64::NEG_INFINITY,
+        }
+    }
+}
+
+impl NoReturnCounter {
+    /// Counts the readings of `scan`.
+    pub fn add(&mut self, scan: &Scan) {
+        self.largest_max_range_m = self.largest_max_range_m.max(scan.geometry.max_range_m);
+        for &r in &scan.ranges {
             if !(r.is_finite() && r > 0.0) {
                 continue;
             }
-            total += 1;
-            if r > max {
-                max = r;
-                count = 1;
-            } else if r == max {
-                count += 1;
+            self.total += 1;
+            if r > self.max {
+                self.max = r;
+                self.count = 1;
+            } else if r == self.max {
+                self.count += 1;
             }
         }
     }
-    if total == 0 {
-        return None;
+
+    /// The marker of the scans counted so far, if there is one.
+    pub fn marker(&self) -> Option<NoReturnMarker> {
+        if self.total == 0 {
+            return None;
+        }
+        let share = self.count as f64 / self.total as f64;
+        (self.count >= 50 && share >= 5.0e-4).then_some(NoReturnMarker {
+            range_m: self.max,
+            readings: self.count,
+            share,
+        })
     }
-    let share = count as f64 / total as f64;
-    (count >= 50 && share >= 5.0e-4).then_some(NoReturnMarker {
-        range_m: max,
-        readings: count,
-        share,
-    })
+
+    /// The largest maximum range of the scans counted (their own, before any marker).
+    pub fn largest_max_range_m(&self) -> f64 {
+        self.largest_max_range_m
+    }
 }
 
 /// Sets every scan's maximum range to `range_m`: readings at or beyond it become "no

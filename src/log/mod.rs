@@ -7,6 +7,7 @@ mod error;
 mod input;
 mod max_range;
 mod odometry;
+mod passes;
 mod record;
 pub mod ros;
 mod stats;
@@ -15,6 +16,7 @@ pub use carmen::{read_all, CarmenReader, ReaderOptions, DEFAULT_OLD_FORMAT_MAX_R
 pub use carmen_writer::CarmenWriter;
 pub use error::{LineProblem, LogError};
 pub use input::{decompressing_reader, open_log, read_log, Compression};
-pub use max_range::{detect_no_return_range, set_max_range, NoReturnMarker};
+pub use max_range::{detect_no_return_range, set_max_range, NoReturnCounter, NoReturnMarker};
+pub use passes::{load_scans, LoadedScans, LogFile, ScanLog, ScanStamp, Scans, PASS_CHUNK_SCANS};
 pub use record::{LaserGeometry, Param, Record, Scan, ScanSource};
 pub use stats::{LogStats, MessageCounts, NoReturnCounts, MAX_KEPT_WARNINGS};

@@ -238,10 +238,11 @@ fn run_one_observed(
         notes,
     };
     // The filter alone, side by side with the whole pipeline.
+    let odometry = |s: &[Scan]| s.iter().map(|s| s.odometry).collect::<Vec<_>>();
     let filter_only: Option<Vec<(f64, Pose2)>> = out.backend.as_ref().map(|_| {
         scans
             .iter()
-            .zip(poses_from_odometry(scans, &out.processed).1)
+            .zip(poses_from_odometry(&odometry(scans), &out.processed).1)
             .map(|(s, p)| (s.timestamp_s, p))
             .collect()
     });

@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Peak memory of `gridslam map` on a log larger than memory should have to hold: a ROS
+# user's recording at 40 Hz with 1,081 beams, simulated on the fly in maps/long_loop (a
+# 350 m x 150 m corridor loop driven at 1 m/s, about 1,010 s a lap). Not part of
+# `cargo test` or `cargo bench`; run it by hand from the repository root:
+#
+#   HOURS=2 benches/large_log_memory.sh            # 288,000 scans, 2.5 GB of ranges as f64
+#   BASE=/path/to/older/gridslam benches/large_log_memory.sh   # also measure that binary
+#
+# It prints the scans, the log's size, and the wall time and peak RSS (GNU time's
+# "Maximum resident set size") of each run; the outputs of the runs are compared with cmp.
+set -euo pipefail
+
+HOURS=${HOURS:-2}
+DIR=${DIR:-/tmp/gridslam-large-log}
+BIN=${BIN:-target/release/gridslam}
+BASE=${BASE:-}
+PARTICLES=${PARTICLES:-30}
+
+mkdir -p "$DIR"
+if [ ! -s "$DIR/sim/log.clf.gz" ]; then
+    sed -e 's/^scan_rate_hz = .*/scan_rate_hz = 40.0/' -e 's/^n_beams = .*/n_beams = 1081/' \
+        maps/long_loop/sim.toml > "$DIR/sim.toml"
+    laps=$(awk -v h="$HOURS" 'BEGIN { l = int(h * 3600 / 1010 + 0.5); print (l < 1 ? 1 : l) }')
+    {
+        echo "5.5 16"
+        for _ in $(seq "$laps"); do
+            printf '5.5 5.5\n355.5 5.5\n355.5 155.5\n5.5 155.5\n'
+        done
+        echo "5.5 5.5"
+    } > "$DIR/route.txt"
+    "$BIN" simulate maps/long_loop/world.yaml --route "$DIR/route.txt" \
+        --config "$DIR/sim.toml" -o "$DIR/sim" --force
+fi
+scans=$(zcat "$DIR/sim/log.clf.gz" | grep -c '^FLASER')
+echo "log: $DIR/sim/log.clf.gz, $scans scans, $(du -h "$DIR/sim/log.clf.gz" | cut -f1) gzip"
+
+run() { # name binary extra-flags...
+    local name=$1 bin=$2
+    shift 2
+    /usr/bin/time -v "$bin" map "$DIR/sim/log.clf.gz" -o "$DIR/out-$name" --force -q \
+        --particles "$PARTICLES" --seed 1 "$@" 2> "$DIR/time-$name.txt"
+    echo "$name: wall $(grep 'Elapsed (wall' "$DIR/time-$name.txt" | awk '{print $NF}')," \
+        "peak RSS $(grep 'Maximum resident' "$DIR/time-$name.txt" | awk '{printf "%.0f MB", $NF / 1024}')"
+}
+
+run streamed "$BIN"
+if [ -n "$BASE" ]; then
+    run base "$BASE"
+    for f in trajectory.tum map.pgm; do
+        cmp "$DIR/out-streamed/$f" "$DIR/out-base/$f" && echo "$f: identical"
+    done
+fi
