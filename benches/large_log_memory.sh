@@ -4,7 +4,9 @@
 # 350 m x 150 m corridor loop driven at 1 m/s, about 1,010 s a lap). Not part of
 # `cargo test` or `cargo bench`; run it by hand from the repository root:
 #
-#   HOURS=2 benches/large_log_memory.sh            # 288,000 scans, 2.5 GB of ranges as f64
+#   cargo build --release
+#   HOURS=2 benches/large_log_memory.sh            # 7 laps, ~283,000 scans, 2.4 GB of ranges
+#   ROUTE=my_route.txt benches/large_log_memory.sh # another route (README: 436 m, 7.3 min)
 #   BASE=/path/to/older/gridslam benches/large_log_memory.sh   # also measure that binary
 #
 # It prints the scans, the log's size, and the wall time and peak RSS (GNU time's
@@ -12,6 +14,7 @@
 set -euo pipefail
 
 HOURS=${HOURS:-2}
+ROUTE=${ROUTE:-}
 DIR=${DIR:-/tmp/gridslam-large-log}
 BIN=${BIN:-target/release/gridslam}
 BASE=${BASE:-}
@@ -29,6 +32,7 @@ if [ ! -s "$DIR/sim/log.clf.gz" ]; then
         done
         echo "5.5 5.5"
     } > "$DIR/route.txt"
+    [ -n "$ROUTE" ] && cp "$ROUTE" "$DIR/route.txt"
     "$BIN" simulate maps/long_loop/world.yaml --route "$DIR/route.txt" \
         --config "$DIR/sim.toml" -o "$DIR/sim" --force
 fi
@@ -44,10 +48,13 @@ run() { # name binary extra-flags...
         "peak RSS $(grep 'Maximum resident' "$DIR/time-$name.txt" | awk '{printf "%.0f MB", $NF / 1024}')"
 }
 
-run streamed "$BIN"
-if [ -n "$BASE" ]; then
-    run base "$BASE"
+# Read again for each later stage (the default beyond 256 MiB of scans; forced here so a
+# shorter log shows it too), and held in memory as before.
+run streamed "$BIN" --scan-memory 0
+run memory "$BIN" --scan-memory 1000000
+[ -n "$BASE" ] && run base "$BASE"
+for other in memory ${BASE:+base}; do
     for f in trajectory.tum map.pgm; do
-        cmp "$DIR/out-streamed/$f" "$DIR/out-base/$f" && echo "$f: identical"
+        cmp "$DIR/out-streamed/$f" "$DIR/out-$other/$f" && echo "$f: streamed = $other"
     done
-fi
+done
