@@ -2,11 +2,10 @@
 //! any resolution. The particle filter's final map and `gridslam render` both use this.
 
 use crate::geometry::Pose2;
-use crate::grid::{
-    GridError, GridGeometry, InsertScratch, LogOddsConfig, MapLimits, TiledGrid, WorldBeam,
-};
+use crate::grid::{GridError, GridGeometry, InsertScratch, LogOddsConfig, MapLimits, TiledGrid};
 use crate::log::Scan;
 use crate::matching::PreparedScan;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// How to render.
@@ -89,18 +88,19 @@ pub fn render_scans<'a>(
     cfg: &RenderConfig,
 ) -> Result<TiledGrid, RenderError> {
     let mut renderer = MapRenderer::new(cfg)?;
-    for (index, scan, pose) in scans {
-        renderer.insert(index, scan, pose)?;
-    }
+    renderer.insert_all(scans)?;
     Ok(renderer.finish())
 }
 
-/// A map rendered one scan at a time, for scans that are not all in memory at once:
-/// inserting the same scans in the same order gives the grid [`render_scans`] gives.
+/// Scans ray-cast together in parallel before their updates are applied.
+const BATCH: usize = 64;
+
+/// A map rendered run by run, for scans that are not all in memory at once: inserting the
+/// same scans in the same order gives the grid [`render_scans`] gives, however they are
+/// split into runs.
 pub struct MapRenderer {
     grid: TiledGrid,
-    scratch: InsertScratch,
-    beams: Vec<WorldBeam>,
+    plans: Vec<InsertScratch>,
     max_usable_range_m: f64,
 }
 
@@ -111,27 +111,141 @@ impl MapRenderer {
             GridGeometry::new(cfg.resolution_m).ok_or(RenderError::Resolution(cfg.resolution_m))?;
         Ok(MapRenderer {
             grid: TiledGrid::new(geometry, &cfg.sensor, cfg.limits),
-            scratch: InsertScratch::default(),
-            beams: Vec::new(),
+            plans: Vec::new(),
             max_usable_range_m: cfg.max_usable_range_m,
         })
     }
 
-    /// Inserts `scan` (scan `index` of the log, named in errors) at `pose`.
-    pub fn insert(&mut self, index: usize, scan: &Scan, pose: Pose2) -> Result<(), RenderError> {
-        let prepared = PreparedScan::new(scan, self.max_usable_range_m, 0);
-        let origin = prepared.world_beams(pose, &mut self.beams);
-        self.grid
-            .insert_scan(origin, &self.beams, &mut self.scratch)
-            .map_err(|source| RenderError::Grid {
-                index,
-                line: scan.line,
-                source,
-            })
+    /// Inserts each `(scan index, scan, pose)` in order. The scans are taken in batches:
+    /// each batch's ray casting runs in parallel (it reads nothing of the grid), then the
+    /// updates are applied in log order, so the map is the same on any number of threads.
+    pub fn insert_all<'a>(
+        &mut self,
+        scans: impl Iterator<Item = (usize, &'a Scan, Pose2)>,
+    ) -> Result<(), RenderError> {
+        let range_m = self.max_usable_range_m;
+        let mut batch: Vec<(usize, &Scan, Pose2)> = Vec::with_capacity(BATCH);
+        let mut scans = scans.peekable();
+        while scans.peek().is_some() {
+            batch.clear();
+            batch.extend(scans.by_ref().take(BATCH));
+            let plans = &mut self.plans;
+            plans.resize_with(batch.len().max(plans.len()), InsertScratch::default);
+            let grid_ref = &self.grid;
+            let planned: Vec<Result<(), GridError>> = batch
+                .par_iter()
+                .zip(plans.par_iter_mut())
+                .map_init(Vec::new, |beams, (&(_, scan, pose), plan)| {
+                    let prepared = PreparedScan::new(scan, range_m, 0);
+                    let origin = prepared.world_beams(pose, beams);
+                    grid_ref.plan_scan(origin, beams, plan)
+                })
+                .collect();
+            for ((&(index, scan, _), plan), result) in batch.iter().zip(plans).zip(planned) {
+                result
+                    .and_then(|()| self.grid.apply_plan(plan))
+                    .map_err(|source| RenderError::Grid {
+                        index,
+                        line: scan.line,
+                        source,
+                    })?;
+            }
+        }
+        Ok(())
     }
 
     /// The map.
     pub fn finish(self) -> TiledGrid {
         self.grid
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::log::LaserGeometry;
+
+    /// Scans of a robot driving along a 4 m wide corridor with a side room, enough of
+    /// them to fill several batches.
+    fn drive() -> (Vec<Scan>, Vec<Pose2>) {
+        let geometry = LaserGeometry::for_old_format(180, 81.83);
+        let (mut scans, mut poses) = (Vec::new(), Vec::new());
+        for i in 0..150 {
+            let pose = Pose2::new(0.2 * i as f64, 0.01 * (i % 7) as f64, 0.02 * (i % 5) as f64);
+            let ranges = (0..180)
+                .map(|b| {
+                    let a = geometry.beam_angle(b) + pose.theta;
+                    let s = a.sin().abs();
+                    let r = if s > 0.05 { 2.0 / s } else { 81.83 };
+                    // Every 9th beam returns nothing within the usable range.
+                    if b % 9 == 0 {
+                        81.83
+                    } else {
+                        r.min(25.0 + (b % 4) as f64)
+                    }
+                })
+                .collect();
+            scans.push(Scan::test_flaser(ranges, pose, i as f64));
+            poses.push(pose);
+        }
+        (scans, poses)
+    }
+
+    #[test]
+    fn batched_parallel_render_equals_inserting_the_scans_one_by_one() {
+        let (scans, poses) = drive();
+        let cfg = RenderConfig {
+            resolution_m: 0.05,
+            max_usable_range_m: 20.0,
+            sensor: LogOddsConfig::default(),
+            limits: MapLimits::default(),
+        };
+        let rendered = render_map(&scans, &poses, &cfg).unwrap();
+        let mut one_by_one =
+            TiledGrid::new(GridGeometry::new(0.05).unwrap(), &cfg.sensor, cfg.limits);
+        let (mut scratch, mut beams) = (InsertScratch::default(), Vec::new());
+        for (scan, &pose) in scans.iter().zip(&poses) {
+            let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
+            let origin = prepared.world_beams(pose, &mut beams);
+            one_by_one
+                .insert_scan(origin, &beams, &mut scratch)
+                .unwrap();
+        }
+        let cells = |g: &TiledGrid| -> Vec<(crate::grid::TileIndex, Vec<f32>)> {
+            let mut v: Vec<_> = g
+                .tiles()
+                .map(|(ti, t)| {
+                    (
+                        ti,
+                        (0..crate::grid::TILE_CELLS)
+                            .map(|o| t.log_odds(o))
+                            .collect(),
+                    )
+                })
+                .collect();
+            v.sort_by_key(|(ti, _)| *ti);
+            v
+        };
+        let (a, b) = (cells(&rendered), cells(&one_by_one));
+        assert!(a.len() > 4, "the drive covers several tiles");
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn a_scan_beyond_the_map_limits_is_an_error_naming_the_scan() {
+        let (scans, poses) = drive();
+        let cfg = RenderConfig {
+            resolution_m: 0.05,
+            max_usable_range_m: 20.0,
+            sensor: LogOddsConfig::default(),
+            limits: MapLimits {
+                max_extent_m: 35.0,
+                ..MapLimits::default()
+            },
+        };
+        match render_map(&scans, &poses, &cfg) {
+            Err(RenderError::Grid { index, .. }) => assert!(index > 0 && index < scans.len()),
+            other => panic!("expected a grid error, got {other:?}"),
+        }
     }
 }

@@ -362,9 +362,13 @@ pub fn map_log_cancellable(
             let alternatives = if pass == 0 { &by_odometry } else { &poses };
             let part = refine_on_field(chunk, &poses[run.clone()], &alternatives[run], &field, cfg);
             let t = Instant::now();
-            for (k, (scan, &pose)) in chunk.iter().zip(&part).enumerate() {
-                next.insert(first + k, scan, pose)?;
-            }
+            next.insert_all(
+                chunk
+                    .iter()
+                    .zip(&part)
+                    .enumerate()
+                    .map(|(k, (scan, &pose))| (first + k, scan, pose)),
+            )?;
             render_s += t.elapsed().as_secs_f64();
             refined.extend(part);
             Ok(())
@@ -384,9 +388,14 @@ pub fn map_log_cancellable(
         None => {
             let mut renderer = MapRenderer::new(&render_cfg(map_resolution_m))?;
             scans.for_each_chunk(&mut |first, chunk: &[Scan]| -> Result<(), SlamError> {
-                for (k, scan) in chunk.iter().enumerate() {
-                    renderer.insert(first + k, scan, poses[first + k])?;
-                }
+                let run = &poses[first..first + chunk.len()];
+                renderer.insert_all(
+                    chunk
+                        .iter()
+                        .zip(run)
+                        .enumerate()
+                        .map(|(k, (scan, &pose))| (first + k, scan, pose)),
+                )?;
                 Ok(())
             })?;
             renderer.finish()
