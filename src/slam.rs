@@ -30,15 +30,21 @@ pub enum SlamError {
     /// The back end failed.
     #[error(transparent)]
     Backend(#[from] BackendError),
-    /// Reading the log again for a later pass failed.
+    /// Reading the log again for a later pass failed (boxed: it is large, and rare).
     #[error(transparent)]
-    Log(#[from] LogError),
+    Log(Box<LogError>),
     /// No scans were given.
     #[error("no scans to map")]
     NoScans,
     /// The run was cancelled (e.g. Ctrl-C) before it finished.
     #[error("cancelled after {0} scans")]
     Cancelled(usize),
+}
+
+impl From<LogError> for SlamError {
+    fn from(e: LogError) -> Self {
+        SlamError::Log(Box::new(e))
+    }
 }
 
 /// What a mapping run produced.

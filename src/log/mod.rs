@@ -17,6 +17,8 @@ pub use carmen_writer::CarmenWriter;
 pub use error::{LineProblem, LogError};
 pub use input::{decompressing_reader, open_log, read_log, Compression};
 pub use max_range::{detect_no_return_range, set_max_range, NoReturnCounter, NoReturnMarker};
-pub use passes::{load_scans, LoadedScans, LogFile, ScanLog, ScanStamp, Scans, PASS_CHUNK_SCANS};
+pub use passes::{
+    load_scans, ChunkVisitor, LoadedScans, LogFile, ScanLog, ScanStamp, Scans, PASS_CHUNK_SCANS,
+};
 pub use record::{LaserGeometry, Param, Record, Scan, ScanSource};
 pub use stats::{LogStats, MessageCounts, NoReturnCounts, MAX_KEPT_WARNINGS};

@@ -22,6 +22,9 @@ use std::path::{Path, PathBuf};
 /// hold 18 MB of ranges.
 pub const PASS_CHUNK_SCANS: usize = 2048;
 
+/// What a pass calls with each run of consecutive scans and the index of the first.
+pub type ChunkVisitor<'v, E> = dyn FnMut(usize, &[Scan]) -> Result<(), E> + 'v;
+
 /// What later stages need of a scan whose ranges are not kept.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScanStamp {
@@ -84,7 +87,7 @@ impl LogFile {
     pub fn for_each_chunk<E: From<LogError>>(
         &self,
         chunk: usize,
-        visit: &mut dyn FnMut(usize, &[Scan]) -> Result<(), E>,
+        visit: &mut ChunkVisitor<'_, E>,
     ) -> Result<(), E> {
         let file = self.path.display().to_string();
         let changed = |index: usize, line: u64, detail: String| LogError::ChangedBetweenPasses {
@@ -337,7 +340,7 @@ impl Scans<'_> {
     /// log order (all at once from memory, [`PASS_CHUNK_SCANS`] at a time from a file).
     pub fn for_each_chunk<E: From<LogError>>(
         &self,
-        visit: &mut dyn FnMut(usize, &[Scan]) -> Result<(), E>,
+        visit: &mut ChunkVisitor<'_, E>,
     ) -> Result<(), E> {
         match self {
             Scans::Memory(s) => visit(0, s),
