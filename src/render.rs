@@ -83,46 +83,81 @@ pub fn render_map(
 
 /// Inserts each `(scan index, scan, pose)` into a fresh grid (the index names the scan in
 /// errors): [`render_map`] for any subset of a log's scans.
-///
-/// The scans are taken in batches: each batch's ray casting runs in parallel (it reads
-/// nothing of the grid), then the updates are applied in log order, so the map is the
-/// same on any number of threads.
 pub fn render_scans<'a>(
     scans: impl Iterator<Item = (usize, &'a Scan, Pose2)>,
     cfg: &RenderConfig,
 ) -> Result<TiledGrid, RenderError> {
-    const BATCH: usize = 64;
-    let geometry =
-        GridGeometry::new(cfg.resolution_m).ok_or(RenderError::Resolution(cfg.resolution_m))?;
-    let mut grid = TiledGrid::new(geometry, &cfg.sensor, cfg.limits);
-    let mut plans: Vec<InsertScratch> = Vec::new();
-    let mut batch: Vec<(usize, &Scan, Pose2)> = Vec::with_capacity(BATCH);
-    let mut scans = scans.peekable();
-    while scans.peek().is_some() {
-        batch.clear();
-        batch.extend(scans.by_ref().take(BATCH));
-        plans.resize_with(batch.len().max(plans.len()), InsertScratch::default);
-        let grid_ref = &grid;
-        let planned: Vec<Result<(), GridError>> = batch
-            .par_iter()
-            .zip(plans.par_iter_mut())
-            .map_init(Vec::new, |beams, (&(_, scan, pose), plan)| {
-                let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
-                let origin = prepared.world_beams(pose, beams);
-                grid_ref.plan_scan(origin, beams, plan)
-            })
-            .collect();
-        for ((&(index, scan, _), plan), result) in batch.iter().zip(&mut plans).zip(planned) {
-            result
-                .and_then(|()| grid.apply_plan(plan))
-                .map_err(|source| RenderError::Grid {
-                    index,
-                    line: scan.line,
-                    source,
-                })?;
-        }
+    let mut renderer = MapRenderer::new(cfg)?;
+    renderer.insert_all(scans)?;
+    Ok(renderer.finish())
+}
+
+/// Scans ray-cast together in parallel before their updates are applied.
+const BATCH: usize = 64;
+
+/// A map rendered run by run, for scans that are not all in memory at once: inserting the
+/// same scans in the same order gives the grid [`render_scans`] gives, however they are
+/// split into runs.
+pub struct MapRenderer {
+    grid: TiledGrid,
+    plans: Vec<InsertScratch>,
+    max_usable_range_m: f64,
+}
+
+impl MapRenderer {
+    /// An empty map with `cfg`.
+    pub fn new(cfg: &RenderConfig) -> Result<MapRenderer, RenderError> {
+        let geometry =
+            GridGeometry::new(cfg.resolution_m).ok_or(RenderError::Resolution(cfg.resolution_m))?;
+        Ok(MapRenderer {
+            grid: TiledGrid::new(geometry, &cfg.sensor, cfg.limits),
+            plans: Vec::new(),
+            max_usable_range_m: cfg.max_usable_range_m,
+        })
     }
-    Ok(grid)
+
+    /// Inserts each `(scan index, scan, pose)` in order. The scans are taken in batches:
+    /// each batch's ray casting runs in parallel (it reads nothing of the grid), then the
+    /// updates are applied in log order, so the map is the same on any number of threads.
+    pub fn insert_all<'a>(
+        &mut self,
+        scans: impl Iterator<Item = (usize, &'a Scan, Pose2)>,
+    ) -> Result<(), RenderError> {
+        let range_m = self.max_usable_range_m;
+        let mut batch: Vec<(usize, &Scan, Pose2)> = Vec::with_capacity(BATCH);
+        let mut scans = scans.peekable();
+        while scans.peek().is_some() {
+            batch.clear();
+            batch.extend(scans.by_ref().take(BATCH));
+            let plans = &mut self.plans;
+            plans.resize_with(batch.len().max(plans.len()), InsertScratch::default);
+            let grid_ref = &self.grid;
+            let planned: Vec<Result<(), GridError>> = batch
+                .par_iter()
+                .zip(plans.par_iter_mut())
+                .map_init(Vec::new, |beams, (&(_, scan, pose), plan)| {
+                    let prepared = PreparedScan::new(scan, range_m, 0);
+                    let origin = prepared.world_beams(pose, beams);
+                    grid_ref.plan_scan(origin, beams, plan)
+                })
+                .collect();
+            for ((&(index, scan, _), plan), result) in batch.iter().zip(plans).zip(planned) {
+                result
+                    .and_then(|()| self.grid.apply_plan(plan))
+                    .map_err(|source| RenderError::Grid {
+                        index,
+                        line: scan.line,
+                        source,
+                    })?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The map.
+    pub fn finish(self) -> TiledGrid {
+        self.grid
+    }
 }
 
 #[cfg(test)]
