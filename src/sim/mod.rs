@@ -9,6 +9,8 @@
 //!
 //! - [`world`]: two deterministic procedural buildings ([`office_world`], [`loop_world`])
 //!   with their default routes.
+//! - [`hall`]: a 90 m × 64 m warehouse hall with pillars and shelving rows
+//!   ([`hall_world`]), the large open space of the speed measurements.
 //! - [`route`]: waypoints and the path follower that yields true poses at the scan rate.
 //! - [`laser`]: exact cell-by-cell ray casting (Amanatides & Woo 1987).
 //! - [`noise`]: range and odometry noise models.
@@ -26,6 +28,7 @@
 //! ```
 
 pub mod faults;
+pub mod hall;
 pub mod laser;
 pub mod noise;
 pub mod route;
@@ -33,6 +36,7 @@ pub mod simulate;
 pub mod world;
 
 pub use faults::{FaultEvent, FaultRate, FaultsConfig};
+pub use hall::{hall_route, hall_world};
 pub use laser::{cast_ray, cast_scan, LaserConfig};
 pub use noise::{OdometryNoiseConfig, RangeNoiseConfig};
 pub use route::{follow_route, parse_waypoints, MotionConfig, Route};
