@@ -28,9 +28,7 @@ mod common;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use gridslam::filter::{low_variance_resample, normalized_weights, Mapper, MapperConfig};
-use gridslam::log::Scan;
 use rand::{Rng, SeedableRng};
-use std::collections::HashSet;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
@@ -41,27 +39,9 @@ fn step_bench(c: &mut Criterion) {
     let cfg = MapperConfig::default();
     let particles = cfg.particles;
     let t0 = Instant::now();
-    let mut warm = Mapper::new(cfg).expect("the default configuration is valid");
-    for scan in &log.scans[..WARM_UP_SCANS] {
-        warm.process(scan).expect("the simulated log maps");
-    }
-    // Find the next processed scan on a throw-away clone, then bring the warm filter to just
-    // before it (the scans in between only move the particles).
-    let mut probe = warm.clone();
-    let next = (WARM_UP_SCANS..log.scans.len())
-        .find(|&k| {
-            probe
-                .process(&log.scans[k])
-                .expect("the simulated log maps")
-                .is_some()
-        })
-        .expect("the log goes on past the warm-up");
-    for scan in &log.scans[WARM_UP_SCANS..next] {
-        warm.process(scan).expect("the simulated log maps");
-    }
+    let (warm, next) = common::warm_mapper(cfg, &log.scans, WARM_UP_SCANS);
     let warm_s = t0.elapsed().as_secs_f64();
-    let step = probe.stats().last().cloned().expect("a processed step");
-    let (grid_copies, field_copy_bytes) = copies_of_one_step(&warm, &log.scans[next]);
+    let (step, grid_copies, field_copy_bytes) = common::copies_of_one_step(&warm, &log.scans[next]);
     eprintln!(
         "filter fixture: warm-up over {next} scans ({} processed) took {warm_s:.2} s; the \
          timed step is scan {next}: Neff {:.1}, resampled {}, {:.1} evaluations per match, \
@@ -118,31 +98,6 @@ fn step_bench(c: &mut Criterion) {
         )
     });
     group.finish();
-}
-
-/// Grid tiles and field bytes that processing `scan` on a clone of `warm` copies (all
-/// particles together, each copy counted once).
-fn copies_of_one_step(warm: &Mapper, scan: &Scan) -> (usize, u64) {
-    let mut m = warm.clone();
-    m.process(scan).expect("the simulated log maps");
-    let mut grid_copies = 0;
-    for (before, after) in warm.particles().iter().zip(m.particles()) {
-        grid_copies += after
-            .grid
-            .tiles()
-            .filter(|(t, _)| !after.grid.shares_tile_with(&before.grid, *t))
-            .count();
-    }
-    let mut seen = HashSet::new();
-    for p in warm.particles() {
-        p.field.unique_bytes(&mut seen);
-    }
-    let field_bytes = m
-        .particles()
-        .iter()
-        .map(|p| p.field.unique_bytes(&mut seen))
-        .sum();
-    (grid_copies, field_bytes)
 }
 
 fn resampling_bench(c: &mut Criterion) {

@@ -423,3 +423,68 @@ fn twin_rooms_tempt_wrong_closures_that_are_rejected_and_do_not_fold_the_map() {
         "the back end made the trajectory worse: {with} against {without}"
     );
 }
+
+/// `maps/hall` is what its world, route and `sim.toml` make (so `gridslam simulate` remakes
+/// it), it is the large hall issue 12 measures on (a 50 m laser with 181 beams, scans about
+/// 1 m apart, 900 m), and its truth aligns with its world: the scans rendered at the true
+/// poses land on the world's walls.
+#[test]
+fn hall_log_is_remade_by_its_sim_toml_and_renders_the_hall_at_its_true_poses() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("maps/hall");
+    let b = bundled("hall");
+    let cfg: gridslam::sim::SimConfig =
+        toml::from_str(&std::fs::read_to_string(dir.join("sim.toml")).unwrap()).unwrap();
+    let text = std::fs::read_to_string(dir.join("route.txt")).unwrap();
+    let route = gridslam::sim::parse_waypoints(&text, "route.txt").unwrap();
+    let sim = gridslam::sim::simulate(&b.world, &route, &cfg).unwrap();
+    assert_eq!(sim.scans.len(), b.scans.len());
+    assert!(route.length_m() > 800.0, "{}", route.length_m());
+    for (k, (s, t)) in sim.scans.iter().zip(&b.scans).enumerate() {
+        assert_eq!(t.ranges.len(), 181, "scan {k}");
+        assert!((s.timestamp_s - t.timestamp_s).abs() < 1e-6, "scan {k}");
+        let worst = s
+            .ranges
+            .iter()
+            .zip(&t.ranges)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-3, "scan {k}: range off by {worst} m");
+        assert!(s.odometry.between(t.odometry).translation_norm() < 1e-3, "scan {k}");
+    }
+    for ((ts, p), (tt, q)) in sim.truth.iter().zip(&b.truth) {
+        assert!((ts - tt).abs() < 1e-6 && p.between(*q).translation_norm() < 1e-4);
+    }
+    let steps: Vec<f64> = b
+        .truth
+        .windows(2)
+        .map(|w| w[0].1.between(w[1].1).translation_norm())
+        .filter(|&d| d > 0.5)
+        .collect();
+    let mean_step = steps.iter().sum::<f64>() / steps.len() as f64;
+    assert!((0.9..1.2).contains(&mean_step), "scans {mean_step} m apart");
+    let longest = b
+        .scans
+        .iter()
+        .flat_map(|s| s.ranges.iter().copied())
+        .filter(|&r| r < 81.0)
+        .fold(0.0, f64::max);
+    assert!(longest > 45.0 && longest <= 50.5, "longest return {longest} m");
+
+    let mapper = MapperConfig::default();
+    let poses: Vec<Pose2> = b.truth.iter().map(|&(_, p)| p).collect();
+    let grid = render_map(
+        &b.scans,
+        &poses,
+        &RenderConfig {
+            resolution_m: 0.05,
+            max_usable_range_m: mapper.max_usable_range_m,
+            sensor: mapper.sensor,
+            limits: mapper.limits,
+        },
+    )
+    .unwrap();
+    let q = quality(&grid.to_image(5), &b.world);
+    eprintln!("hall: render with true poses: {q}");
+    assert!(q.precision >= 0.9, "rendered walls near true walls: {q}");
+    assert!(q.recall >= 0.9, "observed true walls rendered: {q}");
+}

@@ -130,3 +130,56 @@ pub fn describe_scan(log: &SimOutput, k: usize) -> String {
         returns.len()
     )
 }
+
+/// A mapper with `cfg` warmed on `scans[..warm_up]` and brought to just before the next
+/// scan it processes (the scans in between only move the particles), and that scan's index.
+pub fn warm_mapper(
+    cfg: gridslam::filter::MapperConfig,
+    scans: &[Scan],
+    warm_up: usize,
+) -> (gridslam::filter::Mapper, usize) {
+    let mut warm = gridslam::filter::Mapper::new(cfg).expect("the configuration is valid");
+    for scan in &scans[..warm_up] {
+        warm.process(scan).expect("the log maps");
+    }
+    // Find the next processed scan on a throw-away clone.
+    let mut probe = warm.clone();
+    let next = (warm_up..scans.len())
+        .find(|&k| probe.process(&scans[k]).expect("the log maps").is_some())
+        .expect("the log goes on past the warm-up");
+    for scan in &scans[warm_up..next] {
+        warm.process(scan).expect("the log maps");
+    }
+    (warm, next)
+}
+
+/// The statistics of processing `scan` on a clone of `warm`, and the grid tiles and field
+/// bytes that step copies (all particles together, each copy counted once).
+pub fn copies_of_one_step(
+    warm: &gridslam::filter::Mapper,
+    scan: &Scan,
+) -> (gridslam::filter::StepStats, usize, u64) {
+    let mut m = warm.clone();
+    let step = m
+        .process(scan)
+        .expect("the log maps")
+        .expect("the scan is a processed one");
+    let mut grid_copies = 0;
+    for (before, after) in warm.particles().iter().zip(m.particles()) {
+        grid_copies += after
+            .grid
+            .tiles()
+            .filter(|(t, _)| !after.grid.shares_tile_with(&before.grid, *t))
+            .count();
+    }
+    let mut seen = std::collections::HashSet::new();
+    for p in warm.particles() {
+        p.field.unique_bytes(&mut seen);
+    }
+    let field_bytes = m
+        .particles()
+        .iter()
+        .map(|p| p.field.unique_bytes(&mut seen))
+        .sum();
+    (step, grid_copies, field_bytes)
+}
