@@ -59,7 +59,7 @@ fn hall_step_bench(c: &mut Criterion) {
     group
         .sample_size(10)
         .warm_up_time(Duration::from_secs(1))
-        .measurement_time(Duration::from_secs(4));
+        .measurement_time(Duration::from_secs(7));
     group.throughput(Throughput::Elements(particles as u64));
     group.bench_function(format!("step_{particles}_particles"), |b| {
         b.iter_batched(

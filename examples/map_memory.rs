@@ -68,7 +68,9 @@ fn split(mapper: &Mapper, scans: &[Scan]) -> Split {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let log = args.next().ok_or("usage: map_memory LOG [PARTICLES] [EVERY]")?;
+    let log = args
+        .next()
+        .ok_or("usage: map_memory LOG [PARTICLES] [EVERY]")?;
     let particles: usize = args.next().map_or(Ok(30), |a| a.parse())?;
     let every: usize = args.next().map_or(Ok(50), |a| a.parse())?;
     let (mut scans, _, _) = read_all(std::path::Path::new(&log), &ReaderOptions::default())?;

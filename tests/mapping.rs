@@ -449,7 +449,10 @@ fn hall_log_is_remade_by_its_sim_toml_and_renders_the_hall_at_its_true_poses() {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(worst < 1e-3, "scan {k}: range off by {worst} m");
-        assert!(s.odometry.between(t.odometry).translation_norm() < 1e-3, "scan {k}");
+        assert!(
+            s.odometry.between(t.odometry).translation_norm() < 1e-3,
+            "scan {k}"
+        );
     }
     for ((ts, p), (tt, q)) in sim.truth.iter().zip(&b.truth) {
         assert!((ts - tt).abs() < 1e-6 && p.between(*q).translation_norm() < 1e-4);
@@ -468,7 +471,10 @@ fn hall_log_is_remade_by_its_sim_toml_and_renders_the_hall_at_its_true_poses() {
         .flat_map(|s| s.ranges.iter().copied())
         .filter(|&r| r < 81.0)
         .fold(0.0, f64::max);
-    assert!(longest > 45.0 && longest <= 50.5, "longest return {longest} m");
+    assert!(
+        longest > 45.0 && longest <= 50.5,
+        "longest return {longest} m"
+    );
 
     let mapper = MapperConfig::default();
     let poses: Vec<Pose2> = b.truth.iter().map(|&(_, p)| p).collect();

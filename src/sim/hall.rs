@@ -47,7 +47,12 @@ pub fn hall_world() -> OccupancyImage {
     }
     for &x in &PILLAR_XS {
         for &y in &PILLAR_YS {
-            fill_rect(&mut img, p(x - 0.25, y - 0.25), p(x + 0.25, y + 0.25), occ());
+            fill_rect(
+                &mut img,
+                p(x - 0.25, y - 0.25),
+                p(x + 0.25, y + 0.25),
+                occ(),
+            );
         }
     }
     offices(&mut img);
@@ -132,7 +137,12 @@ fn rack(img: &mut OccupancyImage, rng: &mut Pcg64Mcg, yc: f64, x0: f64, x1: f64)
                 if rng.gen_bool(0.8) {
                     let depth = 0.35 + 0.05 * rng.gen_range(0..=4) as f64;
                     let (ya, yb) = (yc, yc + side * depth);
-                    fill_rect(img, p(x + 0.15, ya.min(yb)), p(x + BAY_M - 0.15, ya.max(yb)), occ());
+                    fill_rect(
+                        img,
+                        p(x + 0.15, ya.min(yb)),
+                        p(x + BAY_M - 0.15, ya.max(yb)),
+                        occ(),
+                    );
                 }
             }
         }
@@ -169,7 +179,11 @@ mod tests {
         assert!(img.width as f64 * img.resolution_m >= 80.0);
         assert!(img.height as f64 * img.resolution_m >= 60.0);
         assert_eq!(img.state_at(40.5, 10.0), CellState::Occupied, "a pillar");
-        assert_eq!(img.state_at(20.0, 17.0), CellState::Occupied, "a back panel");
+        assert_eq!(
+            img.state_at(20.0, 17.0),
+            CellState::Occupied,
+            "a back panel"
+        );
         assert_eq!(img.state_at(45.0, 17.0), CellState::Free, "the cross aisle");
         assert_eq!(img.state_at(-0.5, 30.0), CellState::Unknown, "outside");
     }
