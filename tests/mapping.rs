@@ -52,24 +52,29 @@ fn odometry_ate(b: &Bundled) -> f64 {
         .rmse_m
 }
 
+/// The scans rendered at their true poses (the mapper's defaults, 0.05 m), scored
+/// against the world.
+fn render_at_true_poses(b: &Bundled) -> MapQualityReport {
+    let cfg = MapperConfig::default();
+    let poses: Vec<Pose2> = b.truth.iter().map(|&(_, p)| p).collect();
+    let grid = render_map(
+        &b.scans,
+        &poses,
+        &RenderConfig {
+            resolution_m: 0.05,
+            max_usable_range_m: cfg.max_usable_range_m,
+            sensor: cfg.sensor,
+            limits: cfg.limits,
+        },
+    )
+    .unwrap();
+    quality(&grid.to_image(5), &b.world)
+}
+
 #[test]
 fn rendering_with_true_poses_reproduces_the_world() {
     for name in ["office", "loop"] {
-        let b = bundled(name);
-        let cfg = MapperConfig::default();
-        let poses: Vec<Pose2> = b.truth.iter().map(|&(_, p)| p).collect();
-        let grid = render_map(
-            &b.scans,
-            &poses,
-            &RenderConfig {
-                resolution_m: 0.05,
-                max_usable_range_m: cfg.max_usable_range_m,
-                sensor: cfg.sensor,
-                limits: cfg.limits,
-            },
-        )
-        .unwrap();
-        let q = quality(&grid.to_image(5), &b.world);
+        let q = render_at_true_poses(&bundled(name));
         eprintln!("{name}: render with true poses: {q}");
         assert!(
             q.precision >= 0.95,
@@ -476,20 +481,7 @@ fn hall_log_is_remade_by_its_sim_toml_and_renders_the_hall_at_its_true_poses() {
         "longest return {longest} m"
     );
 
-    let mapper = MapperConfig::default();
-    let poses: Vec<Pose2> = b.truth.iter().map(|&(_, p)| p).collect();
-    let grid = render_map(
-        &b.scans,
-        &poses,
-        &RenderConfig {
-            resolution_m: 0.05,
-            max_usable_range_m: mapper.max_usable_range_m,
-            sensor: mapper.sensor,
-            limits: mapper.limits,
-        },
-    )
-    .unwrap();
-    let q = quality(&grid.to_image(5), &b.world);
+    let q = render_at_true_poses(&b);
     eprintln!("hall: render with true poses: {q}");
     assert!(q.precision >= 0.9, "rendered walls near true walls: {q}");
     assert!(q.recall >= 0.9, "observed true walls rendered: {q}");
