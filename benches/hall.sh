@@ -41,7 +41,7 @@ echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)" | tee "$work/load.txt"
 
 for i in $(seq 1 "$runs"); do
   out="$work/run$i"
-  /usr/bin/time -v "$bin" map "$log" -o "$out" -q --particles "$particles" --seed "$seed" 2> "$out.time"
+  /usr/bin/time -v "$bin" map "$log" -o "$out" -q --force --particles "$particles" --seed "$seed" 2> "$out.time"
   "$bin" eval trajectory --json "$out/trajectory.tum" maps/hall/truth.tum > "$out.ate"
   "$bin" eval map --json "$out/map.yaml" maps/hall/world.yaml > "$out.f1"
   echo "run $i of $runs done (load $(cut -d' ' -f1 /proc/loadavg))" >&2
@@ -49,13 +49,13 @@ done
 
 perf_txt="$work/perf.txt"
 if [ "${PERF:-1}" = 1 ]; then
-  perf record -q -g -o "$work/perf.data" -- "$bin" map "$log" -o "$work/perf-run" -q \
+  perf record -q -g -o "$work/perf.data" -- "$bin" map "$log" -o "$work/perf-run" -q --force \
     --particles "$particles" --seed "$seed" --no-refine --no-loop-closure --no-check \
     2> "$work/perf-run.err" > /dev/null
   perf report -i "$work/perf.data" --no-children --sort symbol --stdio 2> /dev/null \
     | grep -E '^ +[0-9.]+%' > "$perf_txt" || true
   cp "$work/perf-run/stats.json" "$work/perf-stats.json"
-  # CPU time of the profiled process: its task-clock from the samples' total.
+  # CPU time of the profiled run: the cpu-clock event count (ns) perf reports.
   perf report -i "$work/perf.data" --stdio --sort comm 2> /dev/null | grep -E '^# (Samples|Event count)' \
     > "$work/perf-head.txt" || true
 else
