@@ -58,6 +58,12 @@ pub struct FilterFlags {
     /// Use every (N+1)-th beam for matching [GMapping: lskip] (default 0).
     #[arg(long, value_name = "N")]
     pub beam_skip: Option<usize>,
+    /// The climb's larger steps score every N-th beam only (default 1: every beam).
+    #[arg(long, value_name = "N")]
+    pub coarse_beam_stride: Option<usize>,
+    /// Number of the climb's smallest steps that score every beam (default 2).
+    #[arg(long, value_name = "N")]
+    pub fine_levels: Option<u32>,
     /// Sigma of the likelihood field, metres [GMapping: sigma] (default 0.1).
     #[arg(long, value_name = "M")]
     pub field_sigma: Option<f64>,
@@ -100,6 +106,13 @@ pub struct FilterFlags {
     /// Share of the particles that take the wide match (default 0.5).
     #[arg(long, value_name = "FRACTION")]
     pub wide_share: Option<f64>,
+    /// The wide match is not taken when a pose at least --wide-ambiguity-radius from it
+    /// scores this share of its score or more (default 0.95).
+    #[arg(long, value_name = "RATIO")]
+    pub wide_ambiguity: Option<f64>,
+    /// See --wide-ambiguity, metres (default 0.5).
+    #[arg(long, value_name = "M")]
+    pub wide_ambiguity_radius: Option<f64>,
     /// Do not refine every scan's pose against the final map (GMapping's behaviour).
     #[arg(long)]
     pub no_refine: bool,
@@ -344,6 +357,8 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("matcher.iterations", "--iterations"),
     ("matcher.minimum_score", "--minimum-score"),
     ("matcher.beam_skip", "--beam-skip"),
+    ("matcher.coarse_beam_stride", "--coarse-beam-stride"),
+    ("matcher.fine_levels", "--fine-levels"),
     ("field.sigma_m", "--field-sigma"),
     ("gaussian.temperature", "--gaussian-temperature"),
     ("wide.linear_window_m", "--wide-window"),
@@ -354,6 +369,8 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("wide.accept_ratio", "--wide-accept"),
     ("wide.min_gain", "--wide-min-gain"),
     ("wide.mixture_share", "--wide-share"),
+    ("wide.ambiguity_ratio", "--wide-ambiguity"),
+    ("wide.ambiguity_radius_m", "--wide-ambiguity-radius"),
     ("wide.history", "--wide-history"),
     ("check.endpoint_tolerance_m", "--check-tolerance"),
     ("check.window_scans", "--check-window"),
@@ -438,6 +455,8 @@ impl FilterFlags {
         set!(self.minimum_score, cfg.matcher.minimum_score);
         set!(self.ogain, cfg.ogain);
         set!(self.beam_skip, cfg.matcher.beam_skip);
+        set!(self.coarse_beam_stride, cfg.matcher.coarse_beam_stride);
+        set!(self.fine_levels, cfg.matcher.fine_levels);
         set!(self.field_sigma, cfg.field.sigma_m);
         set!(self.max_extent, cfg.limits.max_extent_m);
         set!(self.max_map_memory, cfg.limits.max_map_memory_mib);
@@ -450,6 +469,8 @@ impl FilterFlags {
         set!(self.wide_accept, cfg.wide.accept_ratio);
         set!(self.wide_min_gain, cfg.wide.min_gain);
         set!(self.wide_share, cfg.wide.mixture_share);
+        set!(self.wide_ambiguity, cfg.wide.ambiguity_ratio);
+        set!(self.wide_ambiguity_radius, cfg.wide.ambiguity_radius_m);
         set!(self.wide_history, cfg.wide.history);
         match self.proposal.as_deref() {
             Some("gaussian") => cfg.proposal = ProposalKind::Gaussian,
