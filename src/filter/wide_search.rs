@@ -365,6 +365,24 @@ mod tests {
         (grid, hits)
     }
 
+    /// One search with `mode = "always"` and the default settings.
+    fn search_once(
+        field: &LikelihoodField,
+        grid: &TiledGrid,
+        predicted: Pose2,
+        hits: &[[f32; 2]],
+    ) -> WideOutcome {
+        WideSearch::default().run(
+            &always(),
+            &MatcherConfig::default(),
+            field,
+            grid,
+            predicted,
+            hits,
+            0.0,
+        )
+    }
+
     fn always() -> WideSearchConfig {
         WideSearchConfig {
             mode: WideSearchMode::Always,
@@ -383,16 +401,7 @@ mod tests {
                 rng.gen_range(-0.6..0.6),
                 rng.gen_range(-30.0f64..30.0).to_radians(),
             );
-            let mut search = WideSearch::default();
-            let out = search.run(
-                &always(),
-                &MatcherConfig::default(),
-                &field,
-                &grid,
-                predicted,
-                &hits,
-                0.0,
-            );
+            let out = search_once(&field, &grid, predicted, &hits);
             assert!(out.ran, "from {predicted:?}: {out:?}");
             // The search's own answer, whether or not the local match was good enough.
             let found = predicted.compose(out.correction.unwrap());
@@ -408,15 +417,7 @@ mod tests {
         let (grid, hits) = observed_room();
         let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
         let predicted = Pose2::new(0.02, -0.01, 0.01);
-        let out = WideSearch::default().run(
-            &always(),
-            &MatcherConfig::default(),
-            &field,
-            &grid,
-            predicted,
-            &hits,
-            0.0,
-        );
+        let out = search_once(&field, &grid, predicted, &hits);
         assert!(out.ran && !out.applied, "{out:?}");
         let mut search = WideSearch::default();
         for _ in 0..5 {
@@ -476,15 +477,7 @@ mod tests {
         let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
         // Off across the corridor and along it: across, the scan can tell; along, not.
         let predicted = Pose2::new(0.8, 0.3, 0.05);
-        let out = WideSearch::default().run(
-            &always(),
-            &MatcherConfig::default(),
-            &field,
-            &grid,
-            predicted,
-            &hits,
-            0.0,
-        );
+        let out = search_once(&field, &grid, predicted, &hits);
         assert!(out.ran, "{out:?}");
         assert!(out.rival_score.is_some() && !out.applied, "{out:?}");
         // The two best poses lie along the corridor, not across it.
@@ -497,15 +490,7 @@ mod tests {
         let (grid, hits) = observed_room();
         let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
         let predicted = Pose2::new(0.7, -0.4, 0.3);
-        let out = WideSearch::default().run(
-            &always(),
-            &MatcherConfig::default(),
-            &field,
-            &grid,
-            predicted,
-            &hits,
-            0.0,
-        );
+        let out = search_once(&field, &grid, predicted, &hits);
         assert!(out.ran && out.rival_score.is_none(), "{out:?}");
     }
 
