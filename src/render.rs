@@ -5,6 +5,7 @@ use crate::geometry::Pose2;
 use crate::grid::{GridError, GridGeometry, InsertScratch, LogOddsConfig, MapLimits, TiledGrid};
 use crate::log::Scan;
 use crate::matching::PreparedScan;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// How to render.
@@ -82,24 +83,134 @@ pub fn render_map(
 
 /// Inserts each `(scan index, scan, pose)` into a fresh grid (the index names the scan in
 /// errors): [`render_map`] for any subset of a log's scans.
+///
+/// The scans are taken in batches: each batch's ray casting runs in parallel (it reads
+/// nothing of the grid), then the updates are applied in log order, so the map is the
+/// same on any number of threads.
 pub fn render_scans<'a>(
     scans: impl Iterator<Item = (usize, &'a Scan, Pose2)>,
     cfg: &RenderConfig,
 ) -> Result<TiledGrid, RenderError> {
+    const BATCH: usize = 64;
     let geometry =
         GridGeometry::new(cfg.resolution_m).ok_or(RenderError::Resolution(cfg.resolution_m))?;
     let mut grid = TiledGrid::new(geometry, &cfg.sensor, cfg.limits);
-    let mut scratch = InsertScratch::default();
-    let mut beams = Vec::new();
-    for (index, scan, pose) in scans {
-        let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
-        let origin = prepared.world_beams(pose, &mut beams);
-        grid.insert_scan(origin, &beams, &mut scratch)
-            .map_err(|source| RenderError::Grid {
-                index,
-                line: scan.line,
-                source,
-            })?;
+    let mut plans: Vec<InsertScratch> = Vec::new();
+    let mut batch: Vec<(usize, &Scan, Pose2)> = Vec::with_capacity(BATCH);
+    let mut scans = scans.peekable();
+    while scans.peek().is_some() {
+        batch.clear();
+        batch.extend(scans.by_ref().take(BATCH));
+        plans.resize_with(batch.len().max(plans.len()), InsertScratch::default);
+        let grid_ref = &grid;
+        let planned: Vec<Result<(), GridError>> = batch
+            .par_iter()
+            .zip(plans.par_iter_mut())
+            .map_init(Vec::new, |beams, (&(_, scan, pose), plan)| {
+                let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
+                let origin = prepared.world_beams(pose, beams);
+                grid_ref.plan_scan(origin, beams, plan)
+            })
+            .collect();
+        for ((&(index, scan, _), plan), result) in batch.iter().zip(&mut plans).zip(planned) {
+            result
+                .and_then(|()| grid.apply_plan(plan))
+                .map_err(|source| RenderError::Grid {
+                    index,
+                    line: scan.line,
+                    source,
+                })?;
+        }
     }
     Ok(grid)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::log::LaserGeometry;
+
+    /// Scans of a robot driving along a 4 m wide corridor with a side room, enough of
+    /// them to fill several batches.
+    fn drive() -> (Vec<Scan>, Vec<Pose2>) {
+        let geometry = LaserGeometry::for_old_format(180, 81.83);
+        let (mut scans, mut poses) = (Vec::new(), Vec::new());
+        for i in 0..150 {
+            let pose = Pose2::new(0.2 * i as f64, 0.01 * (i % 7) as f64, 0.02 * (i % 5) as f64);
+            let ranges = (0..180)
+                .map(|b| {
+                    let a = geometry.beam_angle(b) + pose.theta;
+                    let s = a.sin().abs();
+                    let r = if s > 0.05 { 2.0 / s } else { 81.83 };
+                    // Every 9th beam returns nothing within the usable range.
+                    if b % 9 == 0 {
+                        81.83
+                    } else {
+                        r.min(25.0 + (b % 4) as f64)
+                    }
+                })
+                .collect();
+            scans.push(Scan::test_flaser(ranges, pose, i as f64));
+            poses.push(pose);
+        }
+        (scans, poses)
+    }
+
+    #[test]
+    fn batched_parallel_render_equals_inserting_the_scans_one_by_one() {
+        let (scans, poses) = drive();
+        let cfg = RenderConfig {
+            resolution_m: 0.05,
+            max_usable_range_m: 20.0,
+            sensor: LogOddsConfig::default(),
+            limits: MapLimits::default(),
+        };
+        let rendered = render_map(&scans, &poses, &cfg).unwrap();
+        let mut one_by_one =
+            TiledGrid::new(GridGeometry::new(0.05).unwrap(), &cfg.sensor, cfg.limits);
+        let (mut scratch, mut beams) = (InsertScratch::default(), Vec::new());
+        for (scan, &pose) in scans.iter().zip(&poses) {
+            let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
+            let origin = prepared.world_beams(pose, &mut beams);
+            one_by_one
+                .insert_scan(origin, &beams, &mut scratch)
+                .unwrap();
+        }
+        let cells = |g: &TiledGrid| -> Vec<(crate::grid::TileIndex, Vec<f32>)> {
+            let mut v: Vec<_> = g
+                .tiles()
+                .map(|(ti, t)| {
+                    (
+                        ti,
+                        (0..crate::grid::TILE_CELLS)
+                            .map(|o| t.log_odds(o))
+                            .collect(),
+                    )
+                })
+                .collect();
+            v.sort_by_key(|(ti, _)| *ti);
+            v
+        };
+        let (a, b) = (cells(&rendered), cells(&one_by_one));
+        assert!(a.len() > 4, "the drive covers several tiles");
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn a_scan_beyond_the_map_limits_is_an_error_naming_the_scan() {
+        let (scans, poses) = drive();
+        let cfg = RenderConfig {
+            resolution_m: 0.05,
+            max_usable_range_m: 20.0,
+            sensor: LogOddsConfig::default(),
+            limits: MapLimits {
+                max_extent_m: 35.0,
+                ..MapLimits::default()
+            },
+        };
+        match render_map(&scans, &poses, &cfg) {
+            Err(RenderError::Grid { index, .. }) => assert!(index > 0 && index < scans.len()),
+            other => panic!("expected a grid error, got {other:?}"),
+        }
+    }
 }
