@@ -13,7 +13,9 @@ const TILE_MASK: i32 = (TILE_SIZE as i32) - 1;
 
 /// Integer index of a grid cell. Cell `(x, y)` covers
 /// `[x·res, (x+1)·res) × [y·res, (y+1)·res)` in world metres; negative indices are fine.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, PartialOrd, Ord, Serialize, Deserialize,
+)]
 pub struct CellIndex {
     /// Column.
     pub x: i32,
