@@ -122,9 +122,9 @@ for k in keys:
 # Per-phase split of the profiled run (filter + read + render + write, no refinement,
 # back end or check).
 cats = [  # first match wins
-    ("match (scan_score, hill climb)", r"scan_score|hill_climb|scan_log_likelihood"),
+    ("match (scan_score, hill climb)", r"scan_score|hill_climb|scan_log_likelihood|sum_samples|corners_across_tiles|sample_across_tiles"),
     ("wide search (branch and bound, its grids)", r"branch_and_bound|PrecomputedGrids|wide_search|score_patch"),
-    ("insert (TiledGrid::insert_scan)", r"insert_scan|for_each_cell_on_line|ensure_covers"),
+    ("insert (TiledGrid::insert_scan: plan_scan + apply_plan)", r"insert_scan|plan_scan|apply_plan|for_each_cell_on_line|ensure_covers"),
     ("field update (LikelihoodField update/stamp/recompute)", r"LikelihoodField|FieldTile"),
     ("copy-on-write copies (memmove, TileTable::get_mut, clones)", r"memmove|memcpy|TileTable|make_mut|[Cc]lone"),
     ("allocation (malloc/free, memset of new tiles, drops)", r"malloc|free|_int_|realloc|unlink_chunk|memset|drop_in_place|page|clear_page"),
