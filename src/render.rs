@@ -141,15 +141,20 @@ impl MapRenderer {
                     grid_ref.plan_scan(origin, beams, plan)
                 })
                 .collect();
-            for ((&(index, scan, _), plan), result) in batch.iter().zip(plans).zip(planned) {
-                result
-                    .and_then(|()| self.grid.apply_plan(plan))
-                    .map_err(|source| RenderError::Grid {
-                        index,
-                        line: scan.line,
-                        source,
-                    })?;
+            let error = |k: usize, source: GridError| {
+                let (index, scan, _) = batch[k];
+                RenderError::Grid {
+                    index,
+                    line: scan.line,
+                    source,
+                }
+            };
+            for (k, result) in planned.into_iter().enumerate() {
+                result.map_err(|source| error(k, source))?;
             }
+            self.grid
+                .apply_plans(&plans[..batch.len()])
+                .map_err(|(k, source)| error(k, source))?;
         }
         Ok(())
     }

@@ -150,6 +150,21 @@ impl<T> TileTable<T> {
 }
 
 impl<T: Clone + Default> TileTable<T> {
+    /// Takes the tile at `t` out of the table (a new default tile if absent), to be
+    /// written elsewhere and given back with [`put`](Self::put). `None` if the table does
+    /// not cover `t`.
+    pub fn take_or_default(&mut self, t: TileIndex) -> Option<Arc<T>> {
+        let s = self.slot(t)?;
+        Some(self.slots[s].take().unwrap_or_default())
+    }
+
+    /// Puts `tile` at `t` (the table must cover `t`; otherwise the tile is dropped).
+    pub fn put(&mut self, t: TileIndex, tile: Arc<T>) {
+        if let Some(s) = self.slot(t) {
+            self.slots[s] = Some(tile);
+        }
+    }
+
     /// The tile at `t` for writing: created if absent, copied first if another table shares
     /// it (`Arc::make_mut`). Returns `None` when `t` lies outside the rectangle.
     #[inline]

@@ -7,6 +7,7 @@ use super::tile::Tile;
 use super::tile_table::TileTable;
 use crate::export::{CellState, OccupancyImage};
 use crate::geometry::Point2;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -337,6 +338,69 @@ impl TiledGrid {
                     }
                 }
             }
+        }
+        Ok(())
+    }
+
+    /// Applies the updates of `plans` in order, with the same cells as
+    /// [`apply_plan`](Self::apply_plan) on each in turn gives, but with the tiles updated in
+    /// parallel: each tile receives the plans' updates in the plans' order, and a cell's
+    /// value depends only on that order. The flipped cells are not reported (the renderer
+    /// needs none). On an error, the index of the first plan that did not fit the map
+    /// limits; the grid is then partly updated.
+    pub fn apply_plans(&mut self, plans: &[InsertScratch]) -> Result<(), (usize, GridError)> {
+        const WORDS: usize = TILE_CELLS / 64;
+        for (i, p) in plans.iter().enumerate() {
+            let (lo, hi) = p.bounds;
+            self.ensure_covers(lo, hi).map_err(|e| (i, e))?;
+        }
+        // Every tile touched, in first-touch order, with the (plan, block) pairs that write it.
+        let mut index_of: std::collections::HashMap<TileIndex, usize> = Default::default();
+        let mut writers: Vec<(TileIndex, Vec<(usize, usize)>)> = Vec::new();
+        for (i, p) in plans.iter().enumerate() {
+            for (block, &ti) in p.touched.iter().enumerate() {
+                let k = *index_of.entry(ti).or_insert_with(|| {
+                    writers.push((ti, Vec::new()));
+                    writers.len() - 1
+                });
+                writers[k].1.push((i, block));
+            }
+        }
+        let mut tiles: Vec<Arc<Tile>> = writers
+            .iter()
+            .map(|(ti, _)| {
+                self.tiles
+                    .take_or_default(*ti)
+                    .expect("apply_plans: ensure_covers covered every plan")
+            })
+            .collect();
+        let u = self.update;
+        tiles
+            .par_iter_mut()
+            .zip(writers.par_iter())
+            .for_each(|(tile, (_, list))| {
+                let tile = Arc::make_mut(tile);
+                for &(i, block) in list {
+                    let (seen, hit_bits) = (&plans[i].seen, &plans[i].hit);
+                    for w in block * WORDS..(block + 1) * WORDS {
+                        let mut rest = seen[w];
+                        while rest != 0 {
+                            let b = rest.trailing_zeros() as usize;
+                            rest &= rest - 1;
+                            let offset = (w - block * WORDS) * 64 + b;
+                            let l = tile.log_odds(offset);
+                            let nl = if hit_bits[w] & (1 << b) != 0 {
+                                u.apply_hit(l)
+                            } else {
+                                u.apply_miss(l)
+                            };
+                            tile.set(offset, nl);
+                        }
+                    }
+                }
+            });
+        for ((ti, _), tile) in writers.iter().zip(tiles) {
+            self.tiles.put(*ti, tile);
         }
         Ok(())
     }
