@@ -82,12 +82,20 @@ fn map_writes_every_output_and_they_read_back() {
 fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
     let tmp = tempfile::tempdir().unwrap();
     let log = short_office_log(tmp.path(), 1600);
-    // The defaults, and the paper's proposal with the wide search at every processed scan.
+    // The defaults, and the paper's proposal with the wide search at every processed scan
+    // and the climb's coarse steps on a subset of the beams.
     for (name, extra) in [
         ("default", &[][..]),
         (
             "gaussian-wide",
-            &["--proposal", "gaussian", "--wide-search", "always"][..],
+            &[
+                "--proposal",
+                "gaussian",
+                "--wide-search",
+                "always",
+                "--coarse-beam-stride",
+                "3",
+            ][..],
         ),
     ] {
         let run = |threads: &str| {
