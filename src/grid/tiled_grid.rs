@@ -86,6 +86,39 @@ pub struct InsertScratch {
     pub flipped: Vec<CellIndex>,
 }
 
+impl InsertScratch {
+    /// Applies the planned updates of the tile at `block` (its index in `touched`) to
+    /// `tile`: a hit or a miss for every cell the plan saw. Calls `flipped` with the offset
+    /// of each cell whose occupied state changed.
+    #[inline]
+    fn apply_block(
+        &self,
+        block: usize,
+        tile: &mut Tile,
+        u: LogOddsUpdate,
+        mut flipped: impl FnMut(usize),
+    ) {
+        const WORDS: usize = TILE_CELLS / 64;
+        for w in block * WORDS..(block + 1) * WORDS {
+            let mut rest = self.seen[w];
+            while rest != 0 {
+                let b = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                let offset = (w - block * WORDS) * 64 + b;
+                let l = tile.log_odds(offset);
+                let nl = if self.hit[w] & (1 << b) != 0 {
+                    u.apply_hit(l)
+                } else {
+                    u.apply_miss(l)
+                };
+                if tile.set(offset, nl) {
+                    flipped(offset);
+                }
+            }
+        }
+    }
+}
+
 /// The occupancy grid: a growable table of `Arc<Tile>` covering a rectangle of tiles.
 /// Cells outside the table or in absent tiles are unknown with log-odds 0.
 #[derive(Debug, Clone)]
@@ -306,39 +339,19 @@ impl TiledGrid {
     pub fn apply_plan(&mut self, scratch: &mut InsertScratch) -> Result<(), GridError> {
         let (lo, hi) = scratch.bounds;
         self.ensure_covers(lo, hi)?;
-        const WORDS: usize = TILE_CELLS / 64;
-        let InsertScratch {
-            hit: hit_bits,
-            seen,
-            flipped,
-            touched,
-            ..
-        } = scratch;
+        let mut flipped = std::mem::take(&mut scratch.flipped);
         flipped.clear();
         let u = self.update;
-        for (block, &ti) in touched.iter().enumerate() {
+        for (block, &ti) in scratch.touched.iter().enumerate() {
             let tile = self
                 .tiles
                 .get_mut(ti)
                 .expect("insert_scan: ensure_covers covered the bounding box");
-            for w in block * WORDS..(block + 1) * WORDS {
-                let mut rest = seen[w];
-                while rest != 0 {
-                    let b = rest.trailing_zeros() as usize;
-                    rest &= rest - 1;
-                    let offset = (w - block * WORDS) * 64 + b;
-                    let l = tile.log_odds(offset);
-                    let nl = if hit_bits[w] & (1 << b) != 0 {
-                        u.apply_hit(l)
-                    } else {
-                        u.apply_miss(l)
-                    };
-                    if tile.set(offset, nl) {
-                        flipped.push(ti.cell(offset % TILE_SIZE, offset / TILE_SIZE));
-                    }
-                }
-            }
+            scratch.apply_block(block, tile, u, |offset| {
+                flipped.push(ti.cell(offset % TILE_SIZE, offset / TILE_SIZE));
+            });
         }
+        scratch.flipped = flipped;
         Ok(())
     }
 
@@ -349,7 +362,6 @@ impl TiledGrid {
     /// needs none). On an error, the index of the first plan that did not fit the map
     /// limits; the grid is then partly updated.
     pub fn apply_plans(&mut self, plans: &[InsertScratch]) -> Result<(), (usize, GridError)> {
-        const WORDS: usize = TILE_CELLS / 64;
         for (i, p) in plans.iter().enumerate() {
             let (lo, hi) = p.bounds;
             self.ensure_covers(lo, hi).map_err(|e| (i, e))?;
@@ -381,22 +393,7 @@ impl TiledGrid {
             .for_each(|(tile, (_, list))| {
                 let tile = Arc::make_mut(tile);
                 for &(i, block) in list {
-                    let (seen, hit_bits) = (&plans[i].seen, &plans[i].hit);
-                    for w in block * WORDS..(block + 1) * WORDS {
-                        let mut rest = seen[w];
-                        while rest != 0 {
-                            let b = rest.trailing_zeros() as usize;
-                            rest &= rest - 1;
-                            let offset = (w - block * WORDS) * 64 + b;
-                            let l = tile.log_odds(offset);
-                            let nl = if hit_bits[w] & (1 << b) != 0 {
-                                u.apply_hit(l)
-                            } else {
-                                u.apply_miss(l)
-                            };
-                            tile.set(offset, nl);
-                        }
-                    }
+                    plans[i].apply_block(block, tile, u, |_| {});
                 }
             });
         for ((ti, _), tile) in writers.iter().zip(tiles) {

@@ -94,15 +94,6 @@ struct RecomputeScratch {
 pub struct FieldTile([u16; TILE_CELLS]);
 
 impl FieldTile {
-    /// Bilinear interpolation between the cell at `o` and its neighbours at `+x`, `+y` and
-    /// `+x+y`, all in this tile; `(ax, ay)` is the point's offset from the first cell's
-    /// centre in cells.
-    #[inline(always)]
-    fn bilinear(&self, o: usize, ax: f32, ay: f32) -> f32 {
-        let [v00, v10, v01, v11] = self.corners(o);
-        lerp2(v00, v10, v01, v11, ax, ay)
-    }
-
     /// The stored values at `o` and its `+x`, `+y` and `+x+y` neighbours, in this tile.
     #[inline(always)]
     fn corners(&self, o: usize) -> [f32; 4] {
@@ -113,6 +104,47 @@ impl FieldTile {
             v[o + TILE_SIZE] as f32,
             v[o + TILE_SIZE + 1] as f32,
         ]
+    }
+}
+
+/// The tile of the last lookup, for a run of lookups that mostly stay in one tile.
+struct TileCache<'a> {
+    index: TileIndex,
+    tile: Option<&'a FieldTile>,
+}
+
+impl Default for TileCache<'_> {
+    fn default() -> Self {
+        TileCache {
+            index: TileIndex {
+                x: i32::MIN,
+                y: i32::MIN,
+            },
+            tile: None,
+        }
+    }
+}
+
+impl<'a> TileCache<'a> {
+    /// The stored values of the cells `c`, `+x`, `+y`, `+x+y` of `field` (zero where no
+    /// tile exists); the tile is looked up only when it is not the last one.
+    #[inline(always)]
+    fn corners(&mut self, field: &'a LikelihoodField, c: CellIndex) -> [f32; 4] {
+        let o = c.offset_in_tile();
+        if (o % TILE_SIZE) < TILE_SIZE - 1 && o < TILE_CELLS - TILE_SIZE {
+            // All four cells lie in one tile.
+            let ti = c.tile();
+            if ti != self.index {
+                self.index = ti;
+                self.tile = field.tiles.get(ti).map(|t| &**t);
+            }
+            match self.tile {
+                None => [0.0; 4],
+                Some(t) => t.corners(o),
+            }
+        } else {
+            field.corners_across_tiles(c)
+        }
     }
 }
 
@@ -387,17 +419,8 @@ impl LikelihoodField {
     pub fn sample(&self, x_cells: f32, y_cells: f32) -> f32 {
         let (cx, ax) = floor_split(x_cells - 0.5);
         let (cy, ay) = floor_split(y_cells - 0.5);
-        let c = CellIndex::new(cx, cy);
-        let o = c.offset_in_tile();
-        if (o % TILE_SIZE) < TILE_SIZE - 1 && o < TILE_CELLS - TILE_SIZE {
-            // All four cells lie in one tile.
-            match self.tiles.get(c.tile()) {
-                None => 0.0,
-                Some(t) => t.bilinear(o, ax, ay),
-            }
-        } else {
-            self.sample_across_tiles(c, ax, ay)
-        }
+        let [v00, v10, v01, v11] = TileCache::default().corners(self, CellIndex::new(cx, cy));
+        lerp2(v00, v10, v01, v11, ax, ay)
     }
 
     /// The sum of [`sample`](Self::sample) over `points` (cell units), in order: the same
@@ -409,11 +432,7 @@ impl LikelihoodField {
     pub fn sum_samples(&self, mut points: impl Iterator<Item = (f32, f32)>) -> f32 {
         const CHUNK: usize = 64;
         let mut sum = 0.0f32;
-        let mut cached_index = TileIndex {
-            x: i32::MIN,
-            y: i32::MIN,
-        };
-        let mut cached: Option<&FieldTile> = None;
+        let mut cache = TileCache::default();
         let (mut xs, mut ys) = ([0.0f32; CHUNK], [0.0f32; CHUNK]);
         let (mut ix, mut iy) = ([0i32; CHUNK], [0i32; CHUNK]);
         let mut corners = [[0.0f32; 4]; CHUNK];
@@ -437,21 +456,7 @@ impl LikelihoodField {
                 ys[k] = ay;
             }
             for k in 0..n {
-                let c = CellIndex::new(ix[k], iy[k]);
-                let o = c.offset_in_tile();
-                corners[k] = if (o % TILE_SIZE) < TILE_SIZE - 1 && o < TILE_CELLS - TILE_SIZE {
-                    let ti = c.tile();
-                    if ti != cached_index {
-                        cached_index = ti;
-                        cached = self.tiles.get(ti).map(|t| &**t);
-                    }
-                    match cached {
-                        None => [0.0; 4],
-                        Some(t) => t.corners(o),
-                    }
-                } else {
-                    self.corners_across_tiles(c)
-                };
+                corners[k] = cache.corners(self, CellIndex::new(ix[k], iy[k]));
             }
             for k in 0..n {
                 let [v00, v10, v01, v11] = corners[k];
@@ -468,6 +473,7 @@ impl LikelihoodField {
     }
 
     /// The stored values of the cells `c`, `+x`, `+y`, `+x+y`, across tile borders.
+    #[cold]
     #[inline(never)]
     fn corners_across_tiles(&self, c: CellIndex) -> [f32; 4] {
         [
@@ -476,14 +482,6 @@ impl LikelihoodField {
             self.raw(CellIndex::new(c.x, c.y + 1)),
             self.raw(CellIndex::new(c.x + 1, c.y + 1)),
         ]
-    }
-
-    /// [`sample`](Self::sample) where the four cells around the point are in different
-    /// tiles.
-    #[inline(never)]
-    fn sample_across_tiles(&self, c: CellIndex, ax: f32, ay: f32) -> f32 {
-        let [v00, v10, v01, v11] = self.corners_across_tiles(c);
-        lerp2(v00, v10, v01, v11, ax, ay)
     }
 
     /// Number of field tiles that exist.
