@@ -17,7 +17,10 @@
 //! counted (the same beams the renderer inserts, [`PreparedScan`]).
 
 use crate::geometry::Pose2;
-use crate::grid::{for_each_cell_on_line, CellIndex, TiledGrid, WorldBeam};
+use crate::grid::{
+    for_each_cell_on_line_by_tile, CellIndex, Tile, TileIndex, TileLineVisitor, TiledGrid,
+    WorldBeam,
+};
 use crate::matching::PreparedScan;
 use serde::{Deserialize, Serialize};
 
@@ -114,20 +117,52 @@ fn occupied_near(grid: &TiledGrid, c: CellIndex, r: i32) -> bool {
 
 /// Whether the line from `from` to `to` crosses a wall cell (log-odds above
 /// `tolerance.wall_log_odds`) farther than `tolerance.margin_cells` (Chebyshev) from `to`.
+///
+/// On a digital line the major coordinate moves on every step and the minor one never
+/// gets ahead of it, so the `k`-th cell of an `n`-step line lies `n − k` cells (Chebyshev)
+/// from `to`: the cells to check are the first `n − margin`.
 fn ray_crosses_wall(
     grid: &TiledGrid,
     from: CellIndex,
     to: CellIndex,
     tolerance: &Tolerance,
 ) -> bool {
-    let r = tolerance.margin_cells;
-    let mut crossed = false;
-    for_each_cell_on_line(from, to, |c| {
-        if !crossed && ((c.x - to.x).abs() > r || (c.y - to.y).abs() > r) {
-            crossed = grid.log_odds(c) > tolerance.wall_log_odds;
+    struct WallSearch<'a> {
+        grid: &'a TiledGrid,
+        tile: Option<&'a Tile>,
+        /// Cells still to check.
+        left: i64,
+        wall_log_odds: f32,
+        crossed: bool,
+    }
+    impl TileLineVisitor for WallSearch<'_> {
+        fn enter(&mut self, t: TileIndex) {
+            self.tile = self.grid.tile(t).map(|t| &**t);
         }
-    });
-    crossed
+        #[inline(always)]
+        fn cell(&mut self, offset: usize) -> bool {
+            if self.left <= 0 {
+                return false;
+            }
+            self.left -= 1;
+            self.crossed = self
+                .tile
+                .is_some_and(|t| t.log_odds(offset) > self.wall_log_odds);
+            !self.crossed
+        }
+    }
+    let steps = (to.x as i64 - from.x as i64)
+        .abs()
+        .max((to.y as i64 - from.y as i64).abs());
+    let mut search = WallSearch {
+        grid,
+        tile: None,
+        left: steps - tolerance.margin_cells as i64,
+        wall_log_odds: tolerance.wall_log_odds,
+        crossed: false,
+    };
+    for_each_cell_on_line_by_tile(from, to, &mut search);
+    search.crossed
 }
 
 /// The check's tolerances in cells of the map it checks against.

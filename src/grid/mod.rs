@@ -16,7 +16,7 @@ pub use log_odds::{
     is_occupied, log_odds_from_probability, probability_from_log_odds, LogOddsConfig,
     LogOddsUpdate, OCCUPIED_LOG_ODDS,
 };
-pub use raycast::for_each_cell_on_line;
+pub use raycast::{for_each_cell_on_line, for_each_cell_on_line_by_tile, TileLineVisitor};
 pub use tile::Tile;
 pub use tile_table::TileTable;
 pub use tiled_grid::{GridError, InsertScratch, MapLimits, TiledGrid, WorldBeam};

@@ -2,7 +2,7 @@
 
 use super::cell::{CellIndex, GridGeometry, TileIndex, TILE_CELLS, TILE_SIZE};
 use super::log_odds::{is_occupied, LogOddsConfig, LogOddsUpdate};
-use super::raycast::for_each_cell_on_line;
+use super::raycast::{for_each_cell_on_line_by_tile, TileLineVisitor};
 use super::tile::Tile;
 use super::tile_table::TileTable;
 use crate::export::{CellState, OccupancyImage};
@@ -84,6 +84,46 @@ pub struct InsertScratch {
     bounds: (CellIndex, CellIndex),
     /// Cells whose occupied state changed in the last insertion.
     pub flipped: Vec<CellIndex>,
+}
+
+/// [`TiledGrid::plan_scan`]'s view of an [`InsertScratch`] while it marks cells: the
+/// blocks of the tiles touched so far, and the block of the tile the current beam is in.
+struct PlanMarks<'a> {
+    /// The scan's lowest tile and the width of its tile box.
+    tlo: TileIndex,
+    tiles_across: usize,
+    /// First bit of the current tile's block.
+    base: usize,
+    hit: &'a mut Vec<u64>,
+    seen: &'a mut Vec<u64>,
+    block_of_tile: &'a mut [u32],
+    touched: &'a mut Vec<TileIndex>,
+}
+
+impl TileLineVisitor for PlanMarks<'_> {
+    /// Makes `t` the current tile, handing out its block on first touch.
+    #[inline(never)]
+    fn enter(&mut self, t: TileIndex) {
+        const WORDS: usize = TILE_CELLS / 64;
+        let lt = (t.y - self.tlo.y) as usize * self.tiles_across + (t.x - self.tlo.x) as usize;
+        let mut block = self.block_of_tile[lt];
+        if block == u32::MAX {
+            block = self.touched.len() as u32;
+            self.block_of_tile[lt] = block;
+            self.touched.push(t);
+            self.hit.resize(self.hit.len() + WORDS, 0);
+            self.seen.resize(self.seen.len() + WORDS, 0);
+        }
+        self.base = block as usize * TILE_CELLS;
+    }
+
+    /// Marks a cell of the current tile as seen.
+    #[inline(always)]
+    fn cell(&mut self, offset: usize) -> bool {
+        let i = self.base + offset;
+        self.seen[i >> 6] |= 1 << (i & 63);
+        true
+    }
 }
 
 impl InsertScratch {
@@ -288,11 +328,9 @@ impl TiledGrid {
         // with one 64-word block per tile the scan touches (blocks are handed out on first
         // touch, so long beams through open space cost only the tiles they cross). Phase 2
         // then meets the cells grouped by tile.
-        const WORDS: usize = TILE_CELLS / 64;
         let (tlo, thi) = (lo.tile(), hi.tile());
-        let tw = (thi.x - tlo.x + 1) as usize;
         let InsertScratch {
-            hit: hit_bits,
+            hit,
             seen,
             ends,
             block_of_tile,
@@ -300,35 +338,34 @@ impl TiledGrid {
             ..
         } = scratch;
         block_of_tile.clear();
-        block_of_tile.resize(tw * (thi.y - tlo.y + 1) as usize, u32::MAX);
+        block_of_tile.resize(
+            (thi.x - tlo.x + 1) as usize * (thi.y - tlo.y + 1) as usize,
+            u32::MAX,
+        );
         touched.clear();
-        hit_bits.clear();
+        hit.clear();
         seen.clear();
-        let mut bit_of = |c: CellIndex, hit_bits: &mut Vec<u64>, seen: &mut Vec<u64>| {
-            let t = c.tile();
-            let lt = (t.y - tlo.y) as usize * tw + (t.x - tlo.x) as usize;
-            let mut block = block_of_tile[lt];
-            if block == u32::MAX {
-                block = touched.len() as u32;
-                block_of_tile[lt] = block;
-                touched.push(t);
-                hit_bits.resize(hit_bits.len() + WORDS, 0);
-                seen.resize(seen.len() + WORDS, 0);
-            }
-            block as usize * TILE_CELLS + c.offset_in_tile()
+        let mut marks = PlanMarks {
+            tlo,
+            tiles_across: (thi.x - tlo.x + 1) as usize,
+            base: 0,
+            hit,
+            seen,
+            block_of_tile,
+            touched,
         };
-        for &(c, hit) in ends.iter() {
-            if hit {
-                let i = bit_of(c, hit_bits, seen);
-                hit_bits[i >> 6] |= 1 << (i & 63);
-                seen[i >> 6] |= 1 << (i & 63);
+        for &(c, is_hit) in ends.iter() {
+            if is_hit {
+                marks.enter(c.tile());
+                let i = marks.base + c.offset_in_tile();
+                marks.hit[i >> 6] |= 1 << (i & 63);
+                marks.seen[i >> 6] |= 1 << (i & 63);
             }
         }
+        // The line walk says when a beam enters a tile, so the tile's block is looked up
+        // only then.
         for &(end, _) in ends.iter() {
-            for_each_cell_on_line(o, end, |c| {
-                let i = bit_of(c, hit_bits, seen);
-                seen[i >> 6] |= 1 << (i & 63);
-            });
+            for_each_cell_on_line_by_tile(o, end, &mut marks);
         }
         Ok(())
     }

@@ -241,13 +241,14 @@ impl LikelihoodField {
         self.tiles.grow_to_cover(lo.tile(), hi.tile(), 2);
     }
 
-    /// Calls `f(tile, x, y, offset)` for every cell `(x, y)` of the box `lo..=hi`, visiting
-    /// one tile at a time so that each tile is made writable once. The table must cover it.
-    fn for_each_in_box(
+    /// Calls `f(row, x0, y)` for every row of the box `lo..=hi` within each tile, `row`
+    /// being the tile's cells `(x0..=x1, y)`, visiting one tile at a time so that each tile
+    /// is made writable once. The table must cover the box.
+    fn for_each_row_in_box(
         &mut self,
         lo: CellIndex,
         hi: CellIndex,
-        mut f: impl FnMut(&mut FieldTile, i32, i32, usize),
+        mut f: impl FnMut(&mut [u16], i32, i32),
     ) {
         let (tlo, thi) = (lo.tile(), hi.tile());
         for ty in tlo.y..=thi.y {
@@ -261,15 +262,15 @@ impl LikelihoodField {
                 };
                 for y in y0..=y1 {
                     let row = ((y - base.y) as usize) * TILE_SIZE;
-                    for x in x0..=x1 {
-                        f(tile, x, y, row + (x - base.x) as usize);
-                    }
+                    let cells = row + (x0 - base.x) as usize..=row + (x1 - base.x) as usize;
+                    f(&mut tile.0[cells], x0, y);
                 }
             }
         }
     }
 
-    /// Adds the kernel of an occupied cell `c`.
+    /// Adds the kernel of an occupied cell `c` (each cell keeps the larger value), a row
+    /// at a time so that the compiler can vectorise the maximum.
     fn stamp(&mut self, c: CellIndex) {
         let r = self.radius;
         let (lo, hi) = (
@@ -278,11 +279,12 @@ impl LikelihoodField {
         );
         self.cover(lo, hi);
         let kernel = Arc::clone(&self.kernel);
-        let side = 2 * r + 1;
-        self.for_each_in_box(lo, hi, |t, x, y, o| {
-            let v = kernel[((y - c.y + r) * side + (x - c.x + r)) as usize];
-            if v > t.0[o] {
-                t.0[o] = v;
+        let side = (2 * r + 1) as usize;
+        self.for_each_row_in_box(lo, hi, |row, x0, y| {
+            let start = (y - c.y + r) as usize * side + (x0 - c.x + r) as usize;
+            let ks = &kernel[start..start + row.len()];
+            for (v, &k) in row.iter_mut().zip(ks) {
+                *v = (*v).max(k);
             }
         });
     }
@@ -294,6 +296,7 @@ impl LikelihoodField {
         let r = self.radius;
         let side = 2 * r + 1;
         scratch.candidates.clear();
+        let (mut cand_lo, mut cand_hi) = (c, c);
         for dy in -r..=r {
             for dx in -r..=r {
                 let k = self.kernel[((dy + r) * side + dx + r) as usize];
@@ -304,17 +307,20 @@ impl LikelihoodField {
                     .map_or(0, |t| t.0[q.offset_in_tile()]);
                 if k > 0 && v <= k {
                     scratch.candidates.push(q);
+                    cand_lo = CellIndex::new(cand_lo.x.min(q.x), cand_lo.y.min(q.y));
+                    cand_hi = CellIndex::new(cand_hi.x.max(q.x), cand_hi.y.max(q.y));
                 }
             }
         }
         if scratch.candidates.is_empty() {
             return;
         }
-        // The occupied cells that can reach a candidate.
+        // The occupied cells that can reach a candidate: within `r` of the candidates'
+        // bounding box.
         scratch.occupied.clear();
         let (lo, hi) = (
-            CellIndex::new(c.x - 2 * r, c.y - 2 * r),
-            CellIndex::new(c.x + 2 * r, c.y + 2 * r),
+            CellIndex::new(cand_lo.x - r, cand_lo.y - r),
+            CellIndex::new(cand_hi.x + r, cand_hi.y + r),
         );
         let (tlo, thi) = (lo.tile(), hi.tile());
         for ty in tlo.y..=thi.y {
