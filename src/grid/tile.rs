@@ -75,6 +75,47 @@ impl Tile {
         before != after
     }
 
+    /// Updates the 64 cells `64·word .. 64·word + 63` by the bits of `seen` (the cells a
+    /// scan saw) and `hit` (those it saw occupied): a hit or a miss for each, each marked
+    /// known, a word of known bits at once. Calls `flipped` with the offset of every cell
+    /// whose occupied state changed.
+    #[inline]
+    pub fn update_word(
+        &mut self,
+        word: usize,
+        seen: u64,
+        hit: u64,
+        u: &super::log_odds::LogOddsUpdate,
+        mut flipped: impl FnMut(usize),
+    ) {
+        self.known.as_raw_mut_slice()[word] |= seen;
+        let mut rest = seen;
+        while rest != 0 {
+            let b = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
+            let offset = word * 64 + b;
+            let l = self.log_odds[offset];
+            let nl = if hit & (1 << b) != 0 {
+                u.apply_hit(l)
+            } else {
+                u.apply_miss(l)
+            };
+            self.log_odds[offset] = nl;
+            let (before, after) = (
+                super::log_odds::is_occupied(l),
+                super::log_odds::is_occupied(nl),
+            );
+            if before != after {
+                if after {
+                    self.occupied += 1;
+                } else {
+                    self.occupied -= 1;
+                }
+                flipped(offset);
+            }
+        }
+    }
+
     /// Approximate heap bytes of one tile.
     pub const BYTES: usize = TILE_CELLS * 4 + TILE_CELLS / 8 + 16;
 }

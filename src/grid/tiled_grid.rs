@@ -139,21 +139,10 @@ impl InsertScratch {
         mut flipped: impl FnMut(usize),
     ) {
         const WORDS: usize = TILE_CELLS / 64;
-        for w in block * WORDS..(block + 1) * WORDS {
-            let mut rest = self.seen[w];
-            while rest != 0 {
-                let b = rest.trailing_zeros() as usize;
-                rest &= rest - 1;
-                let offset = (w - block * WORDS) * 64 + b;
-                let l = tile.log_odds(offset);
-                let nl = if self.hit[w] & (1 << b) != 0 {
-                    u.apply_hit(l)
-                } else {
-                    u.apply_miss(l)
-                };
-                if tile.set(offset, nl) {
-                    flipped(offset);
-                }
+        for w in 0..WORDS {
+            let seen = self.seen[block * WORDS + w];
+            if seen != 0 {
+                tile.update_word(w, seen, self.hit[block * WORDS + w], &u, &mut flipped);
             }
         }
     }

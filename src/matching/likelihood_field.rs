@@ -87,6 +87,8 @@ const FIELD_SCALE: f32 = 65535.0;
 struct RecomputeScratch {
     candidates: Vec<CellIndex>,
     occupied: Vec<CellIndex>,
+    /// Recomputed values over the candidates' bounding box, row-major.
+    best: Vec<u16>,
 }
 
 /// One tile of field values in [0, 1] (fixed point, see `FIELD_SCALE`).
@@ -342,15 +344,31 @@ impl LikelihoodField {
                 }
             }
         }
-        for i in 0..scratch.candidates.len() {
-            let q = scratch.candidates[i];
-            let mut best = 0u16;
-            for o in &scratch.occupied {
-                let (dx, dy) = (q.x - o.x, q.y - o.y);
-                if dx.abs() <= r && dy.abs() <= r {
-                    best = best.max(self.kernel[((dy + r) * side + dx + r) as usize]);
+        // The best kernel value each cell of the candidates' box gets from those occupied
+        // cells, one kernel row at a time (as `stamp` does).
+        let bw = (cand_hi.x - cand_lo.x + 1) as usize;
+        scratch.best.clear();
+        scratch
+            .best
+            .resize(bw * (cand_hi.y - cand_lo.y + 1) as usize, 0);
+        for o in &scratch.occupied {
+            let (x0, x1) = ((o.x - r).max(cand_lo.x), (o.x + r).min(cand_hi.x));
+            let (y0, y1) = ((o.y - r).max(cand_lo.y), (o.y + r).min(cand_hi.y));
+            if x0 > x1 {
+                continue;
+            }
+            let n = (x1 - x0 + 1) as usize;
+            for y in y0..=y1 {
+                let k0 = ((y - o.y + r) * side + (x0 - o.x + r)) as usize;
+                let b0 = (y - cand_lo.y) as usize * bw + (x0 - cand_lo.x) as usize;
+                for (b, &k) in scratch.best[b0..b0 + n].iter_mut().zip(&self.kernel[k0..k0 + n]) {
+                    *b = (*b).max(k);
                 }
             }
+        }
+        for i in 0..scratch.candidates.len() {
+            let q = scratch.candidates[i];
+            let best = scratch.best[(q.y - cand_lo.y) as usize * bw + (q.x - cand_lo.x) as usize];
             let current = self
                 .tiles
                 .get(q.tile())
