@@ -119,8 +119,15 @@ impl Pose2 {
     /// Brings a point given in this pose's frame into the frame the pose is expressed in.
     #[inline]
     pub fn transform_point(self, p: Point2) -> Point2 {
+        self.point_transform()(p)
+    }
+
+    /// [`transform_point`](Self::transform_point) for many points: the sine and cosine
+    /// are taken once.
+    #[inline]
+    pub fn point_transform(self) -> impl Fn(Point2) -> Point2 {
         let (s, c) = self.theta.sin_cos();
-        Point2::new(self.x + c * p.x - s * p.y, self.y + s * p.x + c * p.y)
+        move |p| Point2::new(self.x + c * p.x - s * p.y, self.y + s * p.x + c * p.y)
     }
 
     /// The translation part as a point.

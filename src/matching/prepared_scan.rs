@@ -51,8 +51,9 @@ impl PreparedScan {
     /// The laser's position and the beams in world coordinates for a robot at `pose`.
     pub fn world_beams(&self, pose: Pose2, out: &mut Vec<WorldBeam>) -> Point2 {
         out.clear();
+        let to_world = pose.point_transform();
         out.extend(self.beams.iter().map(|&(p, hit)| WorldBeam {
-            end: pose.transform_point(p),
+            end: to_world(p),
             hit,
         }));
         pose.compose(self.laser_offset).translation()
