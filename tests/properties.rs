@@ -1,7 +1,9 @@
 //! Property tests (proptest): `Pose2` algebra and angle wrapping, the tiled grid's
 //! copy-on-write and growth invariants, and the CARMEN writer → reader round trip.
 
-use gridslam::grid::{CellIndex, GridGeometry, LogOddsConfig, MapLimits, TileIndex, TiledGrid};
+use gridslam::grid::{
+    raw_to_log_odds, CellIndex, GridGeometry, LogOddsConfig, MapLimits, TileIndex, TiledGrid,
+};
 use gridslam::log::{
     CarmenReader, CarmenWriter, LaserGeometry, ReaderOptions, Record, Scan, ScanSource,
 };
@@ -117,11 +119,12 @@ fn grid() -> TiledGrid {
     )
 }
 
-/// Writes of one log-odds value to one cell, cells within a few tiles of the origin.
+/// Writes of one log-odds value to one cell, cells within a few tiles of the origin; the
+/// values in [-8, 8) on the cells' fixed-point step, so that a cell reads back exactly.
 fn writes(max: usize, span: i32) -> impl Strategy<Value = Vec<(CellIndex, f32)>> {
     prop::collection::vec(
-        ((-span..span), (-span..span), -8.0f32..8.0)
-            .prop_map(|(x, y, l)| (CellIndex::new(x, y), l)),
+        ((-span..span), (-span..span), -8192i16..8192)
+            .prop_map(|(x, y, raw)| (CellIndex::new(x, y), raw_to_log_odds(raw))),
         0..max,
     )
 }
@@ -203,15 +206,16 @@ proptest! {
     #[test]
     fn a_grid_grown_in_random_directions_keeps_every_earlier_cell(
         steps in prop::collection::vec(
-            ((-6000i32..6000), (-6000i32..6000), -8.0f32..8.0, any::<bool>()),
+            ((-6000i32..6000), (-6000i32..6000), -8192i16..8192, any::<bool>()),
             1..60,
         ),
         probes in prop::collection::vec(((-7000i32..7000), (-7000i32..7000)), 20),
     ) {
         let mut g = grid();
         let mut expected: HashMap<CellIndex, f32> = HashMap::new();
-        for (i, &(x, y, l, hit)) in steps.iter().enumerate() {
+        for (i, &(x, y, raw, hit)) in steps.iter().enumerate() {
             let c = CellIndex::new(x, y);
+            let l = raw_to_log_odds(raw);
             if hit && i % 2 == 0 {
                 // update_cell grows the map too; read back what it stored.
                 g.update_cell(c, true).expect("within the map limits");

@@ -13,8 +13,9 @@ mod tiled_grid;
 
 pub use cell::{CellIndex, GridGeometry, TileIndex, TILE_CELLS, TILE_SIZE};
 pub use log_odds::{
-    is_occupied, log_odds_from_probability, probability_from_log_odds, LogOddsConfig,
-    LogOddsUpdate, OCCUPIED_LOG_ODDS,
+    is_occupied, is_occupied_raw, log_odds_from_probability, log_odds_to_raw,
+    probability_from_log_odds, raw_to_log_odds, LogOddsConfig, LogOddsUpdate, LOG_ODDS_UNITS,
+    OCCUPIED_LOG_ODDS,
 };
 pub use raycast::{for_each_cell_on_line, for_each_cell_on_line_by_tile, TileLineVisitor};
 pub use tile::Tile;

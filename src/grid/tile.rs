@@ -9,7 +9,8 @@ type KnownBits = BitArr!(for TILE_CELLS, in u64, Lsb0);
 /// A `TILE_SIZE × TILE_SIZE` block of cells, row-major.
 #[derive(Clone)]
 pub struct Tile {
-    log_odds: [f32; TILE_CELLS],
+    /// Log-odds in fixed point (see [`LOG_ODDS_UNITS`](super::log_odds::LOG_ODDS_UNITS)).
+    log_odds: [i16; TILE_CELLS],
     known: KnownBits,
     /// Number of cells with `is_occupied(log_odds)`, kept up to date by the setters.
     occupied: u32,
@@ -18,7 +19,7 @@ pub struct Tile {
 impl Default for Tile {
     fn default() -> Self {
         Tile {
-            log_odds: [0.0; TILE_CELLS],
+            log_odds: [0; TILE_CELLS],
             known: BitArray::ZERO,
             occupied: 0,
         }
@@ -38,6 +39,12 @@ impl Tile {
     /// Log-odds of the cell at `offset`.
     #[inline]
     pub fn log_odds(&self, offset: usize) -> f32 {
+        super::log_odds::raw_to_log_odds(self.log_odds[offset])
+    }
+
+    /// Log-odds of the cell at `offset` as stored (fixed point).
+    #[inline]
+    pub fn raw(&self, offset: usize) -> i16 {
         self.log_odds[offset]
     }
 
@@ -58,13 +65,27 @@ impl Tile {
         self.known.count_ones()
     }
 
-    /// Sets a cell's log-odds, marks it known, and returns whether its occupied state changed.
+    /// Sets a cell's log-odds (rounded to the cells' step), marks it known, and returns
+    /// whether its occupied state changed.
     #[inline]
     pub fn set(&mut self, offset: usize, l: f32) -> bool {
-        let before = super::log_odds::is_occupied(self.log_odds[offset]);
-        let after = super::log_odds::is_occupied(l);
-        self.log_odds[offset] = l;
+        self.set_raw(offset, super::log_odds::log_odds_to_raw(l))
+    }
+
+    /// [`set`](Self::set) with a stored value.
+    #[inline]
+    pub fn set_raw(&mut self, offset: usize, l: i16) -> bool {
         self.known.set(offset, true);
+        self.replace(offset, l)
+    }
+
+    /// Stores `l` at `offset` and keeps the occupied count; whether the occupied state
+    /// changed.
+    #[inline]
+    fn replace(&mut self, offset: usize, l: i16) -> bool {
+        let before = super::log_odds::is_occupied_raw(self.log_odds[offset]);
+        let after = super::log_odds::is_occupied_raw(l);
+        self.log_odds[offset] = l;
         if before != after {
             if after {
                 self.occupied += 1;
@@ -100,22 +121,12 @@ impl Tile {
             } else {
                 u.apply_miss(l)
             };
-            self.log_odds[offset] = nl;
-            let (before, after) = (
-                super::log_odds::is_occupied(l),
-                super::log_odds::is_occupied(nl),
-            );
-            if before != after {
-                if after {
-                    self.occupied += 1;
-                } else {
-                    self.occupied -= 1;
-                }
+            if self.replace(offset, nl) {
                 flipped(offset);
             }
         }
     }
 
     /// Approximate heap bytes of one tile.
-    pub const BYTES: usize = TILE_CELLS * 4 + TILE_CELLS / 8 + 16;
+    pub const BYTES: usize = TILE_CELLS * 2 + TILE_CELLS / 8 + 16;
 }

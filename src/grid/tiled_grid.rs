@@ -249,9 +249,9 @@ impl TiledGrid {
         let u = self.update;
         let tile = self.tile_mut(c.tile());
         let o = c.offset_in_tile();
-        let l = tile.log_odds(o);
+        let l = tile.raw(o);
         let nl = if hit { u.apply_hit(l) } else { u.apply_miss(l) };
-        tile.set(o, nl)
+        tile.set_raw(o, nl)
     }
 
     /// Updates one cell with a hit or miss (growing the map if needed).
@@ -560,9 +560,18 @@ mod tests {
         ];
         g.insert_scan(Point2::new(0.05, 0.05), &beams, &mut s)
             .unwrap();
-        assert_eq!(g.log_odds(CellIndex::new(5, 0)), u.miss);
-        assert_eq!(g.log_odds(CellIndex::new(10, 0)), u.hit);
-        assert_eq!(g.log_odds(CellIndex::new(20, 0)), u.hit);
+        assert_eq!(
+            g.log_odds(CellIndex::new(5, 0)),
+            crate::grid::raw_to_log_odds(u.miss)
+        );
+        assert_eq!(
+            g.log_odds(CellIndex::new(10, 0)),
+            crate::grid::raw_to_log_odds(u.hit)
+        );
+        assert_eq!(
+            g.log_odds(CellIndex::new(20, 0)),
+            crate::grid::raw_to_log_odds(u.hit)
+        );
     }
 
     #[test]

@@ -219,7 +219,7 @@ impl LikelihoodField {
             .filter(|(_, t)| t.occupied_count() > 0)
             .flat_map(|(ti, t)| {
                 (0..TILE_CELLS)
-                    .filter(|&o| crate::grid::is_occupied(t.log_odds(o)))
+                    .filter(|&o| crate::grid::is_occupied_raw(t.raw(o)))
                     .map(move |o| ti.cell(o % TILE_SIZE, o / TILE_SIZE))
             })
             .collect();
@@ -337,7 +337,7 @@ impl LikelihoodField {
                 for y in y0..=y1 {
                     let row = ((y - base.y) as usize) * TILE_SIZE;
                     for x in x0..=x1 {
-                        if crate::grid::is_occupied(tile.log_odds(row + (x - base.x) as usize)) {
+                        if crate::grid::is_occupied_raw(tile.raw(row + (x - base.x) as usize)) {
                             scratch.occupied.push(CellIndex::new(x, y));
                         }
                     }
@@ -361,7 +361,10 @@ impl LikelihoodField {
             for y in y0..=y1 {
                 let k0 = ((y - o.y + r) * side + (x0 - o.x + r)) as usize;
                 let b0 = (y - cand_lo.y) as usize * bw + (x0 - cand_lo.x) as usize;
-                for (b, &k) in scratch.best[b0..b0 + n].iter_mut().zip(&self.kernel[k0..k0 + n]) {
+                for (b, &k) in scratch.best[b0..b0 + n]
+                    .iter_mut()
+                    .zip(&self.kernel[k0..k0 + n])
+                {
                     *b = (*b).max(k);
                 }
             }
