@@ -57,6 +57,17 @@ impl ScorePatch {
     }
 }
 
+/// Level values are stored as `u16` fixed point, `value = stored / LEVEL_SCALE`: half the
+/// memory of `f32` for grids that cover a submap and its laser's reach several times over.
+/// The scale is the likelihood field's, so a patch taken from a field is stored exactly.
+const LEVEL_SCALE: f32 = 65535.0;
+
+/// A patch value in [0, 1] as stored in a level (NaN as 0).
+#[inline]
+fn to_level(v: f32) -> u16 {
+    (v.clamp(0.0, 1.0) * LEVEL_SCALE).round() as u16
+}
+
 /// One max-pooled level: cell `(c, r)` of the patch for `c` in `[-(2^h - 1), width)` holds
 /// the maximum of the patch over `[c, c + 2^h) × [r, r + 2^h)` (0 off the patch).
 #[derive(Debug, Clone)]
@@ -65,15 +76,21 @@ struct Level {
     pad: i64,
     width: i64,
     height: i64,
-    values: Vec<f32>,
+    /// Fixed point, see [`LEVEL_SCALE`].
+    values: Vec<u16>,
 }
 
 impl Level {
     #[inline]
     fn get(&self, col: i64, row: i64) -> f32 {
+        self.stored(col, row) as f32 / LEVEL_SCALE
+    }
+
+    #[inline]
+    fn stored(&self, col: i64, row: i64) -> u16 {
         let (c, r) = (col + self.pad, row + self.pad);
         if c < 0 || r < 0 || c >= self.width || r >= self.height {
-            return 0.0;
+            return 0;
         }
         self.values[(r * self.width + c) as usize]
     }
@@ -106,7 +123,7 @@ impl PrecomputedGrids {
             width: w,
             height: h,
             values: if w > 0 && h > 0 {
-                patch.values.iter().map(|v| v.clamp(0.0, 1.0)).collect()
+                patch.values.iter().map(|&v| to_level(v)).collect()
             } else {
                 Vec::new()
             },
@@ -116,17 +133,17 @@ impl PrecomputedGrids {
             let s = 1i64 << (k - 1);
             let pad = (1i64 << k) - 1;
             let (lw, lh) = (w + pad, h + pad);
-            let mut values = vec![0.0f32; (lw.max(0) * lh.max(0)) as usize];
+            let mut values = vec![0u16; (lw.max(0) * lh.max(0)) as usize];
             for r in 0..lh {
                 let row = r - pad;
                 for c in 0..lw {
                     let col = c - pad;
                     // The 2^k block at (col, row) is four 2^(k-1) blocks.
                     let m = prev
-                        .get(col, row)
-                        .max(prev.get(col + s, row))
-                        .max(prev.get(col, row + s))
-                        .max(prev.get(col + s, row + s));
+                        .stored(col, row)
+                        .max(prev.stored(col + s, row))
+                        .max(prev.stored(col, row + s))
+                        .max(prev.stored(col + s, row + s));
                     values[(r * lw + c) as usize] = m;
                 }
             }
@@ -163,7 +180,7 @@ impl PrecomputedGrids {
     pub fn bytes(&self) -> usize {
         self.levels
             .iter()
-            .map(|l| l.values.len() * std::mem::size_of::<f32>())
+            .map(|l| l.values.len() * std::mem::size_of::<u16>())
             .sum()
     }
 }

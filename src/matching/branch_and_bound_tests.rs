@@ -81,7 +81,11 @@ fn levels_hold_the_max_over_the_block_starting_at_each_cell() {
         resolution_m: 0.1,
         width: w,
         height: h,
-        values: (0..w * h).map(|_| rng.gen_range(0.0..1.0)).collect(),
+        // Values as a likelihood field stores them (u16 fixed point), which the levels
+        // hold exactly.
+        values: (0..w * h)
+            .map(|_| rng.gen_range(0..=65535u16) as f32 / 65535.0)
+            .collect(),
     };
     let grids = PrecomputedGrids::new(&patch, 4);
     assert_eq!(grids.depth(), 4);
@@ -102,7 +106,7 @@ fn levels_hold_the_max_over_the_block_starting_at_each_cell() {
     let cells: usize = (0..4)
         .map(|k| (w + (1 << k) - 1) * (h + (1 << k) - 1))
         .sum();
-    assert_eq!(grids.bytes(), cells * 4);
+    assert_eq!(grids.bytes(), cells * 2);
 }
 
 #[test]
