@@ -11,7 +11,7 @@
 
 use gridslam::export::{save_map, save_preview, write_bytes_atomically};
 use gridslam::sim::{
-    hall_route, hall_world, long_loop_route, long_loop_world, loop_route, loop_world, office_route,
+    corridor_route, corridor_world, hall_route, hall_world, long_loop_route, long_loop_world, loop_route, loop_world, office_route,
     office_world, twin_rooms_route, twin_rooms_world, Route,
 };
 use std::path::Path;
@@ -23,6 +23,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("long_loop", long_loop_world(), long_loop_route()),
         ("twin_rooms", twin_rooms_world(), twin_rooms_route()),
         ("hall", hall_world(), hall_route()),
+        ("corridor", corridor_world(), corridor_route()),
     ] {
         let dir = Path::new("maps").join(name);
         std::fs::create_dir_all(&dir)?;

@@ -11,6 +11,8 @@
 //!   with their default routes.
 //! - [`hall`]: a 90 m × 64 m warehouse hall with pillars and shelving rows
 //!   ([`hall_world`]), the large open space of the speed measurements.
+//! - [`corridor`]: a plain 60 m corridor between two furnished rooms ([`corridor_world`]),
+//!   where only the odometry knows how far the robot went.
 //! - [`route`]: waypoints and the path follower that yields true poses at the scan rate.
 //! - [`laser`]: exact cell-by-cell ray casting (Amanatides & Woo 1987).
 //! - [`noise`]: range and odometry noise models.
@@ -27,6 +29,7 @@
 //! assert_eq!(out.scans.len(), out.truth.len());
 //! ```
 
+pub mod corridor;
 pub mod faults;
 pub mod hall;
 pub mod laser;
@@ -35,6 +38,7 @@ pub mod route;
 pub mod simulate;
 pub mod world;
 
+pub use corridor::{corridor_route, corridor_world};
 pub use faults::{FaultEvent, FaultRate, FaultsConfig};
 pub use hall::{hall_route, hall_world};
 pub use laser::{cast_ray, cast_scan, LaserConfig};
