@@ -11,8 +11,8 @@
 
 use gridslam::export::{save_map, save_preview, write_bytes_atomically};
 use gridslam::sim::{
-    corridor_route, corridor_world, hall_route, hall_world, long_loop_route, long_loop_world, loop_route, loop_world, office_route,
-    office_world, twin_rooms_route, twin_rooms_world, Route,
+    corridor_route, corridor_world, hall_route, hall_world, long_loop_route, long_loop_world,
+    loop_route, loop_world, office_route, office_world, twin_rooms_route, twin_rooms_world, Route,
 };
 use std::path::Path;
 

@@ -6,7 +6,9 @@ use gridslam::eval::{
     ate, evaluate_map, MapQualityOptions, MapQualityReport, DEFAULT_TIME_TOLERANCE_S,
 };
 use gridslam::export::{load_map, read_tum, OccupancyImage};
-use gridslam::filter::{Mapper, MapperConfig, RefineConfig, WideSearchMode};
+use gridslam::filter::{
+    GaussianSampling, Mapper, MapperConfig, ProposalKind, RefineConfig, WideSearchMode,
+};
 use gridslam::log::{read_all, ReaderOptions, Scan};
 use gridslam::render::{render_map, RenderConfig};
 use gridslam::slam::{map_scans, SlamOutput};
@@ -485,4 +487,56 @@ fn hall_log_is_remade_by_its_sim_toml_and_renders_the_hall_at_its_true_poses() {
     eprintln!("hall: render with true poses: {q}");
     assert!(q.precision >= 0.9, "rendered walls near true walls: {q}");
     assert!(q.recall >= 0.9, "observed true walls rendered: {q}");
+}
+
+/// Relative error of the corridor's length in `poses` (one per scan): the distance between
+/// the poses of the scans where the truth enters and leaves the corridor, against the
+/// truth's.
+fn corridor_length_error(b: &Bundled, poses: &[Pose2]) -> f64 {
+    use gridslam::sim::corridor::{CORRIDOR_LENGTH_M, CORRIDOR_START_X_M};
+    assert_eq!(b.truth.len(), poses.len());
+    let at = |x: f64| b.truth.iter().position(|(_, p)| p.x >= x).unwrap();
+    let (ka, kb) = (
+        at(CORRIDOR_START_X_M),
+        at(CORRIDOR_START_X_M + CORRIDOR_LENGTH_M),
+    );
+    let length = |a: Pose2, b: Pose2| a.between(b).translation_norm();
+    length(poses[ka], poses[kb]) / length(b.truth[ka].1, b.truth[kb].1) - 1.0
+}
+
+/// maps/corridor: a plain 60 m corridor between two furnished rooms, an 8 m laser, and
+/// odometry with 2 % noise per step and no scale error. Along the corridor the scans say
+/// nothing, and their weak slope towards where the robot came from (endpoints beyond the
+/// mapped part score less) made every proposal map it 10-13 % short. The Gaussian proposal
+/// evaluated along its principal axes, with a motion model as good as the odometry
+/// (srr 0.02), lets the odometry hold the length (measured -0.19 %; seeds 1-4 -0.13 to
+/// -0.81 %; with the 3 x 3 x 3 grid -7.1 %).
+#[test]
+fn the_gaussian_proposal_on_its_axes_keeps_a_plain_corridor_at_its_true_length() {
+    let b = bundled("corridor");
+    let mut cfg = MapperConfig {
+        proposal: ProposalKind::Gaussian,
+        ..Default::default()
+    };
+    cfg.gaussian.sampling = GaussianSampling::Axes;
+    // The simulated odometry's translation noise (maps/corridor/sim.toml).
+    cfg.motion.srr = 0.02;
+    let (out, e) = map_bundled(&b, &cfg);
+    let err = corridor_length_error(&b, &out.poses);
+    let odometry: Vec<Pose2> = b.scans.iter().map(|s| s.odometry).collect();
+    let odo_err = corridor_length_error(&b, &odometry);
+    eprintln!(
+        "corridor: length error {:+.2} % (odometry {:+.2} %), ATE {e:.3} m",
+        100.0 * err,
+        100.0 * odo_err
+    );
+    assert!(
+        odo_err.abs() < 0.005,
+        "the log's odometry should hold the length"
+    );
+    assert!(
+        err.abs() < 0.01,
+        "corridor length off by {:+.2} %",
+        100.0 * err
+    );
 }

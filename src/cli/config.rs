@@ -4,7 +4,7 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use gridslam::backend::{BackendConfig, RobustLoss};
-use gridslam::filter::{MapperConfig, ProposalKind, WideSearchMode};
+use gridslam::filter::{GaussianSampling, MapperConfig, ProposalKind, WideSearchMode};
 use std::path::PathBuf;
 
 /// The filter's parameters as flags. Each overrides the config file's value.
@@ -74,6 +74,11 @@ pub struct FilterFlags {
     /// Temperature of the Gaussian proposal's likelihood (default 3).
     #[arg(long, value_name = "T")]
     pub gaussian_temperature: Option<f64>,
+    /// Where the Gaussian proposal evaluates likelihood × motion model: `grid` (3×3×3
+    /// around the mode, ±lstep) or `axes` (its principal axes out to ±3σ, so that the
+    /// odometry holds the pose where the scan is flat) (default grid).
+    #[arg(long, value_name = "KIND", value_parser = ["grid", "axes"])]
+    pub gaussian_sampling: Option<String>,
     /// Wide-window search when the odometry is wrong: `off`, `auto` (when the local match
     /// is poor against the recent ones) or `always` (default auto).
     #[arg(long, value_name = "MODE", value_parser = ["off", "auto", "always"])]
@@ -482,6 +487,11 @@ impl FilterFlags {
         match self.proposal.as_deref() {
             Some("gaussian") => cfg.proposal = ProposalKind::Gaussian,
             Some(_) => cfg.proposal = ProposalKind::Gmapping,
+            None => {}
+        }
+        match self.gaussian_sampling.as_deref() {
+            Some("axes") => cfg.gaussian.sampling = GaussianSampling::Axes,
+            Some(_) => cfg.gaussian.sampling = GaussianSampling::Grid,
             None => {}
         }
         match self.wide_search.as_deref() {

@@ -13,8 +13,16 @@
 //! the particle's pose is drawn from N(μ, Σ), and its weight is multiplied by η (eq. 19).
 //! GMapping's code instead takes the mode itself and weights by the likelihood there.
 //!
-//! **Poses evaluated:** the 3 × 3 × 3 grid around x̂ with the matcher's first steps
-//! (`lstep`, `lstep`, `astep`) as spacing, 27 scans scored per particle.
+//! **Poses evaluated** ([`fit`], `gaussian.sampling`): `grid` (the default) scores the
+//! 3 × 3 × 3 grid around x̂ with the matcher's first steps (`lstep`, `lstep`, `astep`) as
+//! spacing, 27 scans per particle; it spans ±5 cm, so along a plain corridor, where the
+//! scan's likelihood barely changes, the product never sees the odometry's prediction and
+//! the scan's weak slope decides (README, "Known limitation: featureless corridors").
+//! `axes` scores the centre of the product's Gaussian approximation (scan information at
+//! x̂ plus motion information) and 1, 2 and 3 standard deviations each way along its
+//! three principal axes, 19 poses (37 scans with the Hessian's): where the scan
+//! constrains the pose they lie centimetres from x̂; where it does not, they reach the
+//! motion model's ±3σ, so that the product decides there (eqs. 12–18).
 //!
 //! **Likelihood:** the beams of a scan are not independent (neighbouring beams see the same
 //! wall), so the product of per-beam likelihoods is far too sharp to give a useful spread;
@@ -25,8 +33,11 @@
 //! **Motion model:** p(x_j | x_{t-1}, u) is the Gaussian of [`MotionModelConfig`] for the
 //! odometry step u accumulated since the last processed scan, with the standard
 //! deviations of that whole step (the model is applied at every scan; adding the
-//! per-scan variances would be exact, the accumulated step's sigmas are GMapping's
-//! approximation of the same).
+//! per-scan variances would be exact for independent per-scan errors, the accumulated
+//! step's sigmas are GMapping's approximation of the same). Real odometry errors are
+//! correlated over consecutive scans: with the per-scan variances summed (σ_x 0.028 m
+//! instead of 0.1 m over a 1 m step at 5 scans/s), `axes` sampling took Intel from
+//! 0.022 m to 0.19 m (seed 0, 30 particles), so the accumulated form stays.
 
 use crate::geometry::{wrap_angle, Pose2};
 use crate::matching::{scan_log_likelihood, LikelihoodField};
@@ -47,17 +58,32 @@ pub enum ProposalKind {
     Gaussian,
 }
 
+/// Where the Gaussian proposal evaluates the product of scan likelihood and motion model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GaussianSampling {
+    /// The 3 × 3 × 3 grid around the mode, spacing `lstep`, `lstep`, `astep` (±5 cm).
+    Grid,
+    /// The principal axes of the product's Gaussian approximation, out to ±3σ.
+    Axes,
+}
+
 /// Settings of the Gaussian proposal.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GaussianConfig {
     /// The scan's log-likelihood is divided by this to fit μ and Σ.
     pub temperature: f64,
+    /// Where the product is evaluated (see [`fit`]).
+    pub sampling: GaussianSampling,
 }
 
 impl Default for GaussianConfig {
     fn default() -> Self {
-        GaussianConfig { temperature: 3.0 }
+        GaussianConfig {
+            temperature: 3.0,
+            sampling: GaussianSampling::Grid,
+        }
     }
 }
 
@@ -89,36 +115,125 @@ pub struct GaussianProposal {
 /// translation or no rotation still has a density (m, m, rad).
 const MOTION_SIGMA_FLOOR: [f64; 3] = [0.01, 0.01, 0.005];
 
-/// Log-density (up to a constant) of the robot being at `x` after the odometry step
-/// `step` from `prev`.
-fn motion_log_density(motion: &MotionModelConfig, prev: Pose2, step: Pose2, x: Pose2) -> f64 {
-    let (sx, sy, st) = motion.sigmas(step);
-    let d = prev.between(x);
-    let r = [d.x - step.x, d.y - step.y, wrap_angle(d.theta - step.theta)];
-    let s = [
-        sx.max(MOTION_SIGMA_FLOOR[0]),
-        sy.max(MOTION_SIGMA_FLOOR[1]),
-        st.max(MOTION_SIGMA_FLOOR[2]),
-    ];
-    -0.5 * (0..3).map(|i| (r[i] / s[i]).powi(2)).sum::<f64>()
+/// How far the poses evaluated reach along each principal axis, in standard deviations
+/// of the product of the scan's likelihood and the motion model (1, 2, 3 σ each way).
+const REACH_SIGMAS: [f64; 3] = [1.0, 2.0, 3.0];
+
+/// Number of poses evaluated for the moments: the centre and 6 along each of 3 axes.
+const POSES: usize = 1 + 3 * 2 * REACH_SIGMAS.len();
+
+/// The motion model's density p(x | x_{t-1}, u) of the odometry step since the last
+/// processed scan, with the standard deviations of that whole step (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionPrior {
+    /// The particle's pose at the last processed scan.
+    pub prev: Pose2,
+    /// The odometry step since, in the frame of `prev`.
+    pub step: Pose2,
+    /// Standard deviations of the step's x, y (m) and θ (rad).
+    pub sigmas: [f64; 3],
 }
 
-/// Fits the proposal around `mode` for the particle that was at `prev` at the last
-/// processed scan and has moved by the odometry step `step` since.
-#[allow(clippy::too_many_arguments)]
+impl MotionPrior {
+    /// The prior of the odometry step `step` from `prev`.
+    pub fn new(motion: &MotionModelConfig, prev: Pose2, step: Pose2) -> Self {
+        let (sx, sy, st) = motion.sigmas(step);
+        MotionPrior {
+            prev,
+            step,
+            sigmas: [sx, sy, st],
+        }
+    }
+
+    /// Standard deviations with their floors.
+    fn sigmas(&self) -> [f64; 3] {
+        [0, 1, 2].map(|i| self.sigmas[i].max(MOTION_SIGMA_FLOOR[i]))
+    }
+
+    /// Log-density (up to a constant) of the robot being at `x`.
+    fn log_density(&self, x: Pose2) -> f64 {
+        let s = self.sigmas();
+        let d = self.prev.between(x);
+        let r = [
+            d.x - self.step.x,
+            d.y - self.step.y,
+            wrap_angle(d.theta - self.step.theta),
+        ];
+        -0.5 * (0..3).map(|i| (r[i] / s[i]).powi(2)).sum::<f64>()
+    }
+
+    /// Its information matrix over world (x, y, θ) near the predicted pose.
+    fn information(&self) -> Matrix3<f64> {
+        let (sn, cs) = self.prev.theta.sin_cos();
+        // r = R(−θ_prev) (x − x_prev) − step: the Jacobian's rotation block is R(−θ_prev).
+        let j = Matrix3::new(cs, sn, 0.0, -sn, cs, 0.0, 0.0, 0.0, 1.0);
+        let s = self.sigmas();
+        let w = Matrix3::from_diagonal(&Vector3::new(
+            1.0 / (s[0] * s[0]),
+            1.0 / (s[1] * s[1]),
+            1.0 / (s[2] * s[2]),
+        ));
+        j.transpose() * w * j
+    }
+}
+
+/// `b − a` as a vector, the angle wrapped.
+fn offset(a: Pose2, b: Pose2) -> Vector3<f64> {
+    Vector3::new(b.x - a.x, b.y - a.y, wrap_angle(b.theta - a.theta))
+}
+
+fn shifted(a: Pose2, d: Vector3<f64>) -> Pose2 {
+    Pose2::new(a.x + d[0], a.y + d[1], a.theta + d[2])
+}
+
+/// Fits the proposal around the scan matcher's `mode` for a particle with the motion
+/// prior `prior`; `spacing` is the matcher's first steps (`lstep`, `lstep`, `astep`).
+///
+/// **Where the product is evaluated** (`cfg.sampling`):
+/// - `grid`: the 27 poses of the 3 × 3 × 3 grid around the mode with `spacing`.
+/// - `axes`: the scan's information at the mode (the negative Hessian of its tempered
+///   log-likelihood, by central differences with `spacing`, its negative eigenvalues set
+///   to zero) plus the motion model's information give the product's Gaussian
+///   approximation: its centre (the information-weighted mean of the mode and the
+///   odometry's prediction) and its principal axes. The product is evaluated at the
+///   centre and at 1, 2 and 3 standard deviations each way along every axis. Where the
+///   scan constrains a direction, that is a few centimetres around the mode; where it does
+///   not (along a plain corridor), the poses reach the motion model's ±3σ around the
+///   prediction, so that the odometry holds the pose there.
 pub fn fit(
     field: &LikelihoodField,
     hits: &[[f32; 2]],
     unmatched_beam_log_likelihood: f64,
     mode: Pose2,
-    prev: Pose2,
-    step: Pose2,
-    motion: &MotionModelConfig,
+    prior: &MotionPrior,
     spacing: [f64; 3],
     cfg: &GaussianConfig,
 ) -> GaussianProposal {
-    let mut poses = [(Vector3::zeros(), 0.0f64, 0.0f64); 27];
-    let mut i = 0;
+    let ll = |x: Pose2| scan_log_likelihood(field, x, hits, unmatched_beam_log_likelihood);
+    let (centre, poses) = match cfg.sampling {
+        GaussianSampling::Grid => (mode, grid_poses(&ll, prior, mode, spacing)),
+        GaussianSampling::Axes => axes_poses(&ll, prior, mode, spacing, cfg.temperature),
+    };
+    let (mean, covariance, log_eta) = moments(&poses, cfg.temperature);
+    GaussianProposal {
+        mean: shifted(centre, mean),
+        covariance,
+        log_eta,
+    }
+}
+
+/// A pose evaluated: its offset from the centre, the scan's log-likelihood and the motion
+/// model's log-density there.
+type Evaluated = (Vector3<f64>, f64, f64);
+
+/// The 3 × 3 × 3 grid around `mode`.
+fn grid_poses(
+    ll: &impl Fn(Pose2) -> f64,
+    prior: &MotionPrior,
+    mode: Pose2,
+    spacing: [f64; 3],
+) -> Vec<Evaluated> {
+    let mut poses = Vec::with_capacity(27);
     for a in -1..=1 {
         for b in -1..=1 {
             for c in -1..=1 {
@@ -127,43 +242,101 @@ pub fn fit(
                     b as f64 * spacing[1],
                     c as f64 * spacing[2],
                 );
-                let x = Pose2::new(mode.x + off[0], mode.y + off[1], mode.theta + off[2]);
-                let ll = scan_log_likelihood(field, x, hits, unmatched_beam_log_likelihood);
-                let lm = motion_log_density(motion, prev, step, x);
-                poses[i] = (off, ll, lm);
-                i += 1;
+                let x = shifted(mode, off);
+                poses.push((off, ll(x), prior.log_density(x)));
             }
         }
     }
-    // Tempered weights for μ and Σ, exponentiated relative to their maximum.
+    poses
+}
+
+/// The centre of the product's Gaussian approximation and the poses along its axes.
+fn axes_poses(
+    ll: &impl Fn(Pose2) -> f64,
+    prior: &MotionPrior,
+    mode: Pose2,
+    spacing: [f64; 3],
+    temperature: f64,
+) -> (Pose2, Vec<Evaluated>) {
+    // The scan's information at the mode, tempered (central differences).
+    let h = Vector3::from(spacing);
+    let unit = |i: usize, s: f64| {
+        let mut v = Vector3::zeros();
+        v[i] = s * h[i];
+        v
+    };
+    let f = |d: Vector3<f64>| ll(shifted(mode, d)) / temperature;
+    let f0 = f(Vector3::zeros());
+    let mut hess = Matrix3::zeros();
+    for i in 0..3 {
+        hess[(i, i)] = (f(unit(i, 1.0)) + f(unit(i, -1.0)) - 2.0 * f0) / (h[i] * h[i]);
+        for j in 0..i {
+            let v = (f(unit(i, 1.0) + unit(j, 1.0))
+                - f(unit(i, 1.0) + unit(j, -1.0))
+                - f(unit(i, -1.0) + unit(j, 1.0))
+                + f(unit(i, -1.0) + unit(j, -1.0)))
+                / (4.0 * h[i] * h[j]);
+            hess[(i, j)] = v;
+            hess[(j, i)] = v;
+        }
+    }
+    let scan_eig = (-hess).symmetric_eigen();
+    let clamped = scan_eig.eigenvalues.map(|l| l.max(0.0));
+    let scan_info = scan_eig.eigenvectors
+        * Matrix3::from_diagonal(&clamped)
+        * scan_eig.eigenvectors.transpose();
+    let motion_info = prior.information();
+    let info = scan_info + motion_info;
+    let predicted = prior.prev.compose(prior.step);
+    // The product's centre: (A_s + A_m)⁻¹ (A_s · mode + A_m · prediction).
+    let centre_off = info
+        .try_inverse()
+        .map(|inv| inv * motion_info * offset(mode, predicted))
+        .unwrap_or_else(Vector3::zeros);
+    let centre = shifted(mode, centre_off);
+    let axes = info.symmetric_eigen();
+    let mut poses = Vec::with_capacity(POSES);
+    poses.push((Vector3::zeros(), ll(centre), prior.log_density(centre)));
+    for k in 0..3 {
+        let sigma = 1.0 / axes.eigenvalues[k].max(1e-12).sqrt();
+        let v: Vector3<f64> = axes.eigenvectors.column(k).into();
+        for r in REACH_SIGMAS {
+            for sign in [-1.0, 1.0] {
+                let d = v * (sign * r * sigma);
+                let x = shifted(centre, d);
+                poses.push((d, ll(x), prior.log_density(x)));
+            }
+        }
+    }
+    (centre, poses)
+}
+
+/// μ (relative to the centre), Σ and log η of the evaluated poses (eqs. 15–17): the
+/// tempered weights for μ and Σ, the likelihood as it is for η, averaged over the poses.
+fn moments(poses: &[Evaluated], temperature: f64) -> (Vector3<f64>, Matrix3<f64>, f64) {
     let tempered: Vec<f64> = poses
         .iter()
-        .map(|&(_, ll, lm)| ll / cfg.temperature + lm)
+        .map(|&(_, l, lm)| l / temperature + lm)
         .collect();
     let tmax = tempered.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     let tau: Vec<f64> = tempered.iter().map(|t| (t - tmax).exp()).collect();
     let tau_sum: f64 = tau.iter().sum();
     let mut mean = Vector3::zeros();
-    for (w, (off, _, _)) in tau.iter().zip(&poses) {
+    for (w, (off, _, _)) in tau.iter().zip(poses) {
         mean += off * *w;
     }
     mean /= tau_sum;
     let mut cov = Matrix3::zeros();
-    for (w, (off, _, _)) in tau.iter().zip(&poses) {
+    for (w, (off, _, _)) in tau.iter().zip(poses) {
         let d = off - mean;
         cov += d * d.transpose() * *w;
     }
     cov /= tau_sum;
-    // η with the likelihood as it is (log-sum-exp), averaged over the poses.
-    let full: Vec<f64> = poses.iter().map(|&(_, ll, lm)| ll + lm).collect();
+    let full: Vec<f64> = poses.iter().map(|&(_, l, lm)| l + lm).collect();
     let fmax = full.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     let log_eta =
         fmax + full.iter().map(|f| (f - fmax).exp()).sum::<f64>().ln() - (poses.len() as f64).ln();
-    GaussianProposal {
-        mean: Pose2::new(mode.x + mean[0], mode.y + mean[1], mode.theta + mean[2]),
-        covariance: cov,
-        log_eta,
-    }
+    (mean, cov, log_eta)
 }
 
 impl GaussianProposal {
@@ -243,14 +416,17 @@ mod tests {
         mode: Pose2,
         step: Pose2,
     ) -> GaussianProposal {
+        let prior = MotionPrior::new(
+            &MotionModelConfig::default(),
+            Pose2::IDENTITY.compose(step.inverse()),
+            step,
+        );
         fit(
             field,
             hits,
             -6.0,
             mode,
-            Pose2::IDENTITY.compose(step.inverse()),
-            step,
-            &MotionModelConfig::default(),
+            &prior,
             [0.05, 0.05, 0.05],
             &GaussianConfig::default(),
         )
@@ -276,19 +452,64 @@ mod tests {
         let (field, hits) = corridor(false);
         // The matcher's mode at the origin; the odometry says the robot is 0.1 m further.
         let prev = Pose2::new(-0.9, 0.0, 0.0);
+        let prior = MotionPrior::new(
+            &MotionModelConfig::default(),
+            prev,
+            Pose2::new(1.0, 0.0, 0.0),
+        );
         let g = fit(
             &field,
             &hits,
             -6.0,
             Pose2::IDENTITY,
-            prev,
-            Pose2::new(1.0, 0.0, 0.0),
-            &MotionModelConfig::default(),
+            &prior,
             [0.05, 0.05, 0.05],
             &GaussianConfig::default(),
         );
         assert!(g.mean.x > 0.005, "mean {:?}", g.mean);
         assert!(g.mean.y.abs() < 0.01, "mean {:?}", g.mean);
+    }
+
+    #[test]
+    fn along_a_plain_corridor_the_odometry_holds_the_pose_beyond_the_matchers_steps() {
+        let (field, mut hits) = corridor(false);
+        // Endpoints well inside the mapped walls (which end at x = ±6 m), so that no shift
+        // considered moves one off the map: the scan says nothing along x.
+        hits.retain(|h| h[0].abs() < 3.5);
+        // The mode at the origin, the odometry's prediction 0.2 m further (four of the
+        // matcher's first steps); the motion model's sigma along x is 0.1 m.
+        let prev = Pose2::new(-0.8, 0.0, 0.0);
+        let prior = MotionPrior::new(
+            &MotionModelConfig::default(),
+            prev,
+            Pose2::new(1.0, 0.0, 0.0),
+        );
+        let with = |sampling| {
+            let cfg = GaussianConfig {
+                sampling,
+                ..Default::default()
+            };
+            fit(
+                &field,
+                &hits,
+                -6.0,
+                Pose2::IDENTITY,
+                &prior,
+                [0.05; 3],
+                &cfg,
+            )
+        };
+        // The grid reaches one step (0.05 m) from the mode at most.
+        assert!(with(GaussianSampling::Grid).mean.x <= 0.05 + 1e-9);
+        let g = with(GaussianSampling::Axes);
+        assert!((g.mean.x - 0.2).abs() < 0.03, "mean {:?}", g.mean);
+        let sx = g.sigmas()[0];
+        assert!(
+            (sx / 0.1 - 1.0).abs() < 0.25,
+            "along the corridor sigma {sx} m"
+        );
+        // Across the corridor the walls decide, as before.
+        assert!(g.mean.y.abs() < 0.01 && g.sigmas()[1] < 0.03, "{g:?}");
     }
 
     #[test]

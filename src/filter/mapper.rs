@@ -3,7 +3,7 @@
 //! Filters", IEEE T-RO 23(1), 2007 — cited below as G07).
 
 use super::config::{ConfigError, MapperConfig};
-use super::gaussian_proposal::{self, ProposalKind};
+use super::gaussian_proposal::{self, MotionPrior, ProposalKind};
 use super::motion_model::MotionModelConfig;
 use super::particle::Particle;
 use super::resampling::{low_variance_resample, neff, normalized_weights};
@@ -389,14 +389,13 @@ impl Mapper {
                         // (G07 eqs. (15)-(19)).
                         ProposalKind::Gaussian => {
                             let prev = p.trajectory.last().map_or(p.pose, |(_, q)| q);
+                            let prior = MotionPrior::new(&cfg.motion, prev, step);
                             let g = gaussian_proposal::fit(
                                 &p.field,
                                 &prepared.hits,
                                 floor,
                                 m.pose,
-                                prev,
-                                step,
-                                &cfg.motion,
+                                &prior,
                                 [
                                     cfg.matcher.linear_step_m,
                                     cfg.matcher.linear_step_m,

@@ -11,7 +11,9 @@ mod trajectory;
 mod wide_search;
 
 pub use config::{ConfigError, MapperConfig, RefineConfig};
-pub use gaussian_proposal::{GaussianConfig, GaussianProposal, ProposalKind};
+pub use gaussian_proposal::{
+    GaussianConfig, GaussianProposal, GaussianSampling, MotionPrior, ProposalKind,
+};
 pub use mapper::{Mapper, MapperError, StepStats};
 pub use motion_model::MotionModelConfig;
 pub use particle::Particle;
