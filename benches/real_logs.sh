@@ -4,7 +4,7 @@
 #
 # usage: [LOGS="intel aces fr079"] [MODES="default no-refine"] benches/real_logs.sh [DATA_DIR] [SEEDS] [PARTICLES]
 #   DATA_DIR  holds LOG.clf.bz2 and LOG.relations for each log (default ../shared/data)
-#   MODES     default | no-refine | wide-off | gaussian | gaussian-wide-off (space separated)
+#   MODES     default | no-refine | wide-off | gaussian | gaussian-axes | gaussian-wide-off (space separated)
 # Prints one line per (log, seed, mode): relations error, wall time and peak RSS
 # (/usr/bin/time -v), then the median over the seeds.
 set -euo pipefail
@@ -23,6 +23,7 @@ for log in ${LOGS:-intel aces fr079}; do
       no-refine) flag="--no-refine" ;;
       wide-off) flag="--wide-search off" ;;
       gaussian) flag="--proposal gaussian" ;;
+      gaussian-axes) flag="--proposal gaussian --gaussian-sampling axes" ;;
       gaussian-wide-off) flag="--proposal gaussian --wide-search off" ;;
       *) echo "unknown mode $mode" >&2; exit 2 ;;
     esac
