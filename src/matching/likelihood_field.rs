@@ -87,6 +87,8 @@ const FIELD_SCALE: f32 = 65535.0;
 struct RecomputeScratch {
     candidates: Vec<CellIndex>,
     occupied: Vec<CellIndex>,
+    /// Recomputed values over the candidates' bounding box, row-major.
+    best: Vec<u16>,
 }
 
 /// One tile of field values in [0, 1] (fixed point, see `FIELD_SCALE`).
@@ -241,13 +243,14 @@ impl LikelihoodField {
         self.tiles.grow_to_cover(lo.tile(), hi.tile(), 2);
     }
 
-    /// Calls `f(tile, x, y, offset)` for every cell `(x, y)` of the box `lo..=hi`, visiting
-    /// one tile at a time so that each tile is made writable once. The table must cover it.
-    fn for_each_in_box(
+    /// Calls `f(row, x0, y)` for every row of the box `lo..=hi` within each tile, `row`
+    /// being the tile's cells `(x0..=x1, y)`, visiting one tile at a time so that each tile
+    /// is made writable once. The table must cover the box.
+    fn for_each_row_in_box(
         &mut self,
         lo: CellIndex,
         hi: CellIndex,
-        mut f: impl FnMut(&mut FieldTile, i32, i32, usize),
+        mut f: impl FnMut(&mut [u16], i32, i32),
     ) {
         let (tlo, thi) = (lo.tile(), hi.tile());
         for ty in tlo.y..=thi.y {
@@ -261,15 +264,15 @@ impl LikelihoodField {
                 };
                 for y in y0..=y1 {
                     let row = ((y - base.y) as usize) * TILE_SIZE;
-                    for x in x0..=x1 {
-                        f(tile, x, y, row + (x - base.x) as usize);
-                    }
+                    let cells = row + (x0 - base.x) as usize..=row + (x1 - base.x) as usize;
+                    f(&mut tile.0[cells], x0, y);
                 }
             }
         }
     }
 
-    /// Adds the kernel of an occupied cell `c`.
+    /// Adds the kernel of an occupied cell `c` (each cell keeps the larger value), a row
+    /// at a time so that the compiler can vectorise the maximum.
     fn stamp(&mut self, c: CellIndex) {
         let r = self.radius;
         let (lo, hi) = (
@@ -278,11 +281,12 @@ impl LikelihoodField {
         );
         self.cover(lo, hi);
         let kernel = Arc::clone(&self.kernel);
-        let side = 2 * r + 1;
-        self.for_each_in_box(lo, hi, |t, x, y, o| {
-            let v = kernel[((y - c.y + r) * side + (x - c.x + r)) as usize];
-            if v > t.0[o] {
-                t.0[o] = v;
+        let side = (2 * r + 1) as usize;
+        self.for_each_row_in_box(lo, hi, |row, x0, y| {
+            let start = (y - c.y + r) as usize * side + (x0 - c.x + r) as usize;
+            let ks = &kernel[start..start + row.len()];
+            for (v, &k) in row.iter_mut().zip(ks) {
+                *v = (*v).max(k);
             }
         });
     }
@@ -294,6 +298,7 @@ impl LikelihoodField {
         let r = self.radius;
         let side = 2 * r + 1;
         scratch.candidates.clear();
+        let (mut cand_lo, mut cand_hi) = (c, c);
         for dy in -r..=r {
             for dx in -r..=r {
                 let k = self.kernel[((dy + r) * side + dx + r) as usize];
@@ -304,17 +309,20 @@ impl LikelihoodField {
                     .map_or(0, |t| t.0[q.offset_in_tile()]);
                 if k > 0 && v <= k {
                     scratch.candidates.push(q);
+                    cand_lo = CellIndex::new(cand_lo.x.min(q.x), cand_lo.y.min(q.y));
+                    cand_hi = CellIndex::new(cand_hi.x.max(q.x), cand_hi.y.max(q.y));
                 }
             }
         }
         if scratch.candidates.is_empty() {
             return;
         }
-        // The occupied cells that can reach a candidate.
+        // The occupied cells that can reach a candidate: within `r` of the candidates'
+        // bounding box.
         scratch.occupied.clear();
         let (lo, hi) = (
-            CellIndex::new(c.x - 2 * r, c.y - 2 * r),
-            CellIndex::new(c.x + 2 * r, c.y + 2 * r),
+            CellIndex::new(cand_lo.x - r, cand_lo.y - r),
+            CellIndex::new(cand_hi.x + r, cand_hi.y + r),
         );
         let (tlo, thi) = (lo.tile(), hi.tile());
         for ty in tlo.y..=thi.y {
@@ -336,15 +344,31 @@ impl LikelihoodField {
                 }
             }
         }
-        for i in 0..scratch.candidates.len() {
-            let q = scratch.candidates[i];
-            let mut best = 0u16;
-            for o in &scratch.occupied {
-                let (dx, dy) = (q.x - o.x, q.y - o.y);
-                if dx.abs() <= r && dy.abs() <= r {
-                    best = best.max(self.kernel[((dy + r) * side + dx + r) as usize]);
+        // The best kernel value each cell of the candidates' box gets from those occupied
+        // cells, one kernel row at a time (as `stamp` does).
+        let bw = (cand_hi.x - cand_lo.x + 1) as usize;
+        scratch.best.clear();
+        scratch
+            .best
+            .resize(bw * (cand_hi.y - cand_lo.y + 1) as usize, 0);
+        for o in &scratch.occupied {
+            let (x0, x1) = ((o.x - r).max(cand_lo.x), (o.x + r).min(cand_hi.x));
+            let (y0, y1) = ((o.y - r).max(cand_lo.y), (o.y + r).min(cand_hi.y));
+            if x0 > x1 {
+                continue;
+            }
+            let n = (x1 - x0 + 1) as usize;
+            for y in y0..=y1 {
+                let k0 = ((y - o.y + r) * side + (x0 - o.x + r)) as usize;
+                let b0 = (y - cand_lo.y) as usize * bw + (x0 - cand_lo.x) as usize;
+                for (b, &k) in scratch.best[b0..b0 + n].iter_mut().zip(&self.kernel[k0..k0 + n]) {
+                    *b = (*b).max(k);
                 }
             }
+        }
+        for i in 0..scratch.candidates.len() {
+            let q = scratch.candidates[i];
+            let best = scratch.best[(q.y - cand_lo.y) as usize * bw + (q.x - cand_lo.x) as usize];
             let current = self
                 .tiles
                 .get(q.tile())
