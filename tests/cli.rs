@@ -83,7 +83,7 @@ fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
     let tmp = tempfile::tempdir().unwrap();
     let log = short_office_log(tmp.path(), 1600);
     // The defaults, and the paper's proposal with the wide search at every processed scan
-    // and the climb's coarse steps on a subset of the beams.
+    // and the climb's coarse steps on a subset of the beams, and on its principal axes.
     for (name, extra) in [
         ("default", &[][..]),
         (
@@ -96,6 +96,10 @@ fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
                 "--coarse-beam-stride",
                 "3",
             ][..],
+        ),
+        (
+            "gaussian-axes",
+            &["--proposal", "gaussian", "--gaussian-sampling", "axes"][..],
         ),
     ] {
         let run = |threads: &str| {

@@ -76,7 +76,7 @@ pub struct FilterFlags {
     pub gaussian_temperature: Option<f64>,
     /// Where the Gaussian proposal evaluates likelihood × motion model: `grid` (3×3×3
     /// around the mode, ±lstep) or `axes` (its principal axes out to ±3σ, so that the
-    /// odometry holds the pose where the scan is flat) (default grid).
+    /// odometry holds the pose where the scan is flat) (default axes).
     #[arg(long, value_name = "KIND", value_parser = ["grid", "axes"])]
     pub gaussian_sampling: Option<String>,
     /// Wide-window search when the odometry is wrong: `off`, `auto` (when the local match

@@ -13,14 +13,15 @@
 //! the particle's pose is drawn from N(μ, Σ), and its weight is multiplied by η (eq. 19).
 //! GMapping's code instead takes the mode itself and weights by the likelihood there.
 //!
-//! **Poses evaluated** ([`fit`], `gaussian.sampling`): `grid` (the default) scores the
+//! **Poses evaluated** ([`fit`], `gaussian.sampling`): `grid` scores the
 //! 3 × 3 × 3 grid around x̂ with the matcher's first steps (`lstep`, `lstep`, `astep`) as
 //! spacing, 27 scans per particle; it spans ±5 cm, so along a plain corridor, where the
 //! scan's likelihood barely changes, the product never sees the odometry's prediction and
 //! the scan's weak slope decides (README, "Known limitation: featureless corridors").
 //! `axes` scores the centre of the product's Gaussian approximation (scan information at
 //! x̂ plus motion information) and 1, 2 and 3 standard deviations each way along its
-//! three principal axes, 19 poses (37 scans with the Hessian's): where the scan
+//! three principal axes, 19 poses (37 scans with the Hessian's; the default, as good as
+//! `grid` on Intel and better on ACES and FR079, README "Known limitation"): where the scan
 //! constrains the pose they lie centimetres from x̂; where it does not, they reach the
 //! motion model's ±3σ, so that the product decides there (eqs. 12–18).
 //!
@@ -82,7 +83,7 @@ impl Default for GaussianConfig {
     fn default() -> Self {
         GaussianConfig {
             temperature: 3.0,
-            sampling: GaussianSampling::Grid,
+            sampling: GaussianSampling::Axes,
         }
     }
 }
@@ -541,10 +542,26 @@ mod tests {
 
     #[test]
     fn eta_is_larger_where_the_scan_fits() {
+        // η approximates ∫ p(z | m, x) p(x | x', u) dx: it is large when the odometry's
+        // prediction (here also the matched mode) lies where the scan fits, with either
+        // set of poses.
         let (field, hits) = corridor(true);
         let step = Pose2::new(1.0, 0.0, 0.0);
-        let good = fit_at(&field, &hits, Pose2::IDENTITY, step);
-        let bad = fit_at(&field, &hits, Pose2::new(0.0, 0.4, 0.2), step);
-        assert!(good.log_eta > bad.log_eta + 10.0);
+        for sampling in [GaussianSampling::Grid, GaussianSampling::Axes] {
+            let eta_at = |at: Pose2| {
+                let prior = MotionPrior::new(
+                    &MotionModelConfig::default(),
+                    at.compose(step.inverse()),
+                    step,
+                );
+                let cfg = GaussianConfig {
+                    sampling,
+                    ..Default::default()
+                };
+                fit(&field, &hits, -6.0, at, &prior, [0.05, 0.05, 0.05], &cfg).log_eta
+            };
+            let (good, bad) = (eta_at(Pose2::IDENTITY), eta_at(Pose2::new(0.0, 0.4, 0.2)));
+            assert!(good > bad + 10.0, "{sampling:?}: {good} vs {bad}");
+        }
     }
 }
