@@ -28,6 +28,29 @@ fn short_office_log(dir: &Path, lines: usize) -> PathBuf {
     path
 }
 
+/// Runs `gridslam map LOG -o OUT ARGS...` (ARGS before the log) and expects success.
+fn map_into(out: &Path, args: &[&str], log: &Path) {
+    gridslam()
+        .args(["map", "-o"])
+        .arg(out)
+        .args(args)
+        .arg(log)
+        .assert()
+        .success();
+}
+
+/// Asserts that the files `names` are byte-identical in the directories `a` and `b`.
+fn assert_same_files(a: &Path, b: &Path, names: &[&str], what: &str) {
+    for f in names {
+        assert!(
+            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+            "{what}: {f} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
 #[test]
 fn map_writes_every_output_and_they_read_back() {
     let tmp = tempfile::tempdir().unwrap();
@@ -82,8 +105,9 @@ fn map_writes_every_output_and_they_read_back() {
 fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
     let tmp = tempfile::tempdir().unwrap();
     let log = short_office_log(tmp.path(), 1600);
-    // The defaults, and the paper's proposal with the wide search at every processed scan
-    // and the climb's coarse steps on a subset of the beams, and on its principal axes.
+    // The defaults, and the paper's proposal (its default sampling, on the principal axes)
+    // with the wide search at every processed scan and the climb's coarse steps on a subset
+    // of the beams, and on the 3 x 3 x 3 grid.
     for (name, extra) in [
         ("default", &[][..]),
         (
@@ -98,15 +122,14 @@ fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
             ][..],
         ),
         (
-            "gaussian-axes",
-            &["--proposal", "gaussian", "--gaussian-sampling", "axes"][..],
+            "gaussian-grid",
+            &["--proposal", "gaussian", "--gaussian-sampling", "grid"][..],
         ),
     ] {
         let run = |threads: &str| {
             let out = tmp.path().join(format!("{name}-t{threads}"));
-            gridslam()
-                .args([
-                    "map",
+            let args = [
+                &[
                     "-q",
                     "--seed",
                     "11",
@@ -114,28 +137,22 @@ fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
                     "12",
                     "--threads",
                     threads,
-                    "-o",
-                ])
-                .arg(&out)
-                .args(extra)
-                .arg(&log)
-                .assert()
-                .success();
+                ][..],
+                extra,
+            ]
+            .concat();
+            map_into(&out, &args, &log);
             out
         };
         let (a, b) = (run("1"), run("2"));
-        for f in [
+        let files = [
             "map.pgm",
             "map.yaml",
             "map.png",
             "trajectory.tum",
             "config.toml",
-        ] {
-            assert!(
-                std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
-                "{name}: {f} differs between 1 and 2 threads"
-            );
-        }
+        ];
+        assert_same_files(&a, &b, &files, &format!("{name}, 1 and 2 threads"));
     }
 }
 
@@ -146,13 +163,11 @@ fn a_log_read_again_from_the_file_maps_as_the_one_held_in_memory() {
     let log = maps("faults").join("log.clf.gz");
     let run = |name: &str, extra: &[&str]| {
         let out = tmp.path().join(name);
-        gridslam()
-            .args(["map", "--seed", "3", "--particles", "6", "-o"])
-            .arg(&out)
-            .args(extra)
-            .arg(&log)
-            .assert()
-            .success();
+        map_into(
+            &out,
+            &[&["--seed", "3", "--particles", "6"][..], extra].concat(),
+            &log,
+        );
         out
     };
     let memory = run("memory", &["-q"]);
@@ -171,13 +186,8 @@ fn a_log_read_again_from_the_file_maps_as_the_one_held_in_memory() {
         "the test needs a run whose back end changed the poses"
     );
     for dir in [&streamed, &streamed2] {
-        for f in ["map.pgm", "map.yaml", "map.png", "trajectory.tum"] {
-            assert!(
-                std::fs::read(memory.join(f)).unwrap() == std::fs::read(dir.join(f)).unwrap(),
-                "{f} differs between the run in memory and {}",
-                dir.display()
-            );
-        }
+        let files = ["map.pgm", "map.yaml", "map.png", "trajectory.tum"];
+        assert_same_files(&memory, dir, &files, "in memory and read again");
         assert_eq!(stats(&memory)["check"], stats(dir)["check"]);
     }
 }

@@ -20,7 +20,7 @@
 //! the scan's weak slope decides (README, "Known limitation: featureless corridors").
 //! `axes` scores the centre of the product's Gaussian approximation (scan information at
 //! x̂ plus motion information) and 1, 2 and 3 standard deviations each way along its
-//! three principal axes, 19 poses (37 scans with the Hessian's; the default, as good as
+//! three principal axes, 19 poses (38 scans with the Hessian's; the default, as good as
 //! `grid` on Intel and better on ACES and FR079, README "Known limitation"): where the scan
 //! constrains the pose they lie centimetres from x̂; where it does not, they reach the
 //! motion model's ±3σ, so that the product decides there (eqs. 12–18).
@@ -47,7 +47,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use super::motion_model::MotionModelConfig;
+use super::motion_model::MotionPrior;
 
 /// Which proposal the filter draws the particles' poses from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -112,71 +112,12 @@ pub struct GaussianProposal {
     pub log_eta: f64,
 }
 
-/// Smallest standard deviations of the motion model's density, so that a step with no
-/// translation or no rotation still has a density (m, m, rad).
-const MOTION_SIGMA_FLOOR: [f64; 3] = [0.01, 0.01, 0.005];
-
 /// How far the poses evaluated reach along each principal axis, in standard deviations
 /// of the product of the scan's likelihood and the motion model (1, 2, 3 σ each way).
 const REACH_SIGMAS: [f64; 3] = [1.0, 2.0, 3.0];
 
 /// Number of poses evaluated for the moments: the centre and 6 along each of 3 axes.
 const POSES: usize = 1 + 3 * 2 * REACH_SIGMAS.len();
-
-/// The motion model's density p(x | x_{t-1}, u) of the odometry step since the last
-/// processed scan, with the standard deviations of that whole step (see the module docs).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MotionPrior {
-    /// The particle's pose at the last processed scan.
-    pub prev: Pose2,
-    /// The odometry step since, in the frame of `prev`.
-    pub step: Pose2,
-    /// Standard deviations of the step's x, y (m) and θ (rad).
-    pub sigmas: [f64; 3],
-}
-
-impl MotionPrior {
-    /// The prior of the odometry step `step` from `prev`.
-    pub fn new(motion: &MotionModelConfig, prev: Pose2, step: Pose2) -> Self {
-        let (sx, sy, st) = motion.sigmas(step);
-        MotionPrior {
-            prev,
-            step,
-            sigmas: [sx, sy, st],
-        }
-    }
-
-    /// Standard deviations with their floors.
-    fn sigmas(&self) -> [f64; 3] {
-        [0, 1, 2].map(|i| self.sigmas[i].max(MOTION_SIGMA_FLOOR[i]))
-    }
-
-    /// Log-density (up to a constant) of the robot being at `x`.
-    fn log_density(&self, x: Pose2) -> f64 {
-        let s = self.sigmas();
-        let d = self.prev.between(x);
-        let r = [
-            d.x - self.step.x,
-            d.y - self.step.y,
-            wrap_angle(d.theta - self.step.theta),
-        ];
-        -0.5 * (0..3).map(|i| (r[i] / s[i]).powi(2)).sum::<f64>()
-    }
-
-    /// Its information matrix over world (x, y, θ) near the predicted pose.
-    fn information(&self) -> Matrix3<f64> {
-        let (sn, cs) = self.prev.theta.sin_cos();
-        // r = R(−θ_prev) (x − x_prev) − step: the Jacobian's rotation block is R(−θ_prev).
-        let j = Matrix3::new(cs, sn, 0.0, -sn, cs, 0.0, 0.0, 0.0, 1.0);
-        let s = self.sigmas();
-        let w = Matrix3::from_diagonal(&Vector3::new(
-            1.0 / (s[0] * s[0]),
-            1.0 / (s[1] * s[1]),
-            1.0 / (s[2] * s[2]),
-        ));
-        j.transpose() * w * j
-    }
-}
 
 /// `b − a` as a vector, the angle wrapped.
 fn offset(a: Pose2, b: Pose2) -> Vector3<f64> {
@@ -375,6 +316,7 @@ impl GaussianProposal {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::filter::MotionModelConfig;
     use crate::grid::{GridGeometry, LogOddsConfig, MapLimits, TiledGrid};
     use crate::matching::FieldConfig;
     use rand::SeedableRng;

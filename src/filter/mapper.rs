@@ -3,8 +3,8 @@
 //! Filters", IEEE T-RO 23(1), 2007 — cited below as G07).
 
 use super::config::{ConfigError, MapperConfig};
-use super::gaussian_proposal::{self, MotionPrior, ProposalKind};
-use super::motion_model::MotionModelConfig;
+use super::gaussian_proposal::{self, ProposalKind};
+use super::motion_model::{MotionModelConfig, MotionPrior};
 use super::particle::Particle;
 use super::resampling::{low_variance_resample, neff, normalized_weights};
 use super::trajectory::Trajectory;

@@ -11,11 +11,9 @@ mod trajectory;
 mod wide_search;
 
 pub use config::{ConfigError, MapperConfig, RefineConfig};
-pub use gaussian_proposal::{
-    GaussianConfig, GaussianProposal, GaussianSampling, MotionPrior, ProposalKind,
-};
+pub use gaussian_proposal::{GaussianConfig, GaussianProposal, GaussianSampling, ProposalKind};
 pub use mapper::{Mapper, MapperError, StepStats};
-pub use motion_model::MotionModelConfig;
+pub use motion_model::{MotionModelConfig, MotionPrior};
 pub use particle::Particle;
 pub use resampling::{low_variance_resample, neff, normalized_weights};
 pub use trajectory::Trajectory;

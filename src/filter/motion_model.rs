@@ -13,7 +13,8 @@
 //! *code*: `str` is rotation into translation, `srt` translation into rotation (its
 //! documentation says the opposite).
 
-use crate::geometry::Pose2;
+use crate::geometry::{wrap_angle, Pose2};
+use nalgebra::{Matrix3, Vector3};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
@@ -78,6 +79,65 @@ impl MotionModelConfig {
         let mut n = || -> f64 { StandardNormal.sample(rng) };
         let noisy = Pose2::new(d.x + sx * n(), d.y + sy * n(), d.theta + st * n());
         pose.compose(noisy)
+    }
+}
+
+/// Smallest standard deviations of the motion model's density, so that a step with no
+/// translation or no rotation still has a density (m, m, rad).
+const MOTION_SIGMA_FLOOR: [f64; 3] = [0.01, 0.01, 0.005];
+
+/// The motion model's density p(x | x_{t-1}, u) of the odometry step since the last
+/// processed scan, with the standard deviations of that whole step (see the Gaussian proposal's module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionPrior {
+    /// The particle's pose at the last processed scan.
+    pub prev: Pose2,
+    /// The odometry step since, in the frame of `prev`.
+    pub step: Pose2,
+    /// Standard deviations of the step's x, y (m) and θ (rad).
+    pub sigmas: [f64; 3],
+}
+
+impl MotionPrior {
+    /// The prior of the odometry step `step` from `prev`.
+    pub fn new(motion: &MotionModelConfig, prev: Pose2, step: Pose2) -> Self {
+        let (sx, sy, st) = motion.sigmas(step);
+        MotionPrior {
+            prev,
+            step,
+            sigmas: [sx, sy, st],
+        }
+    }
+
+    /// Standard deviations with their floors.
+    fn sigmas(&self) -> [f64; 3] {
+        [0, 1, 2].map(|i| self.sigmas[i].max(MOTION_SIGMA_FLOOR[i]))
+    }
+
+    /// Log-density (up to a constant) of the robot being at `x`.
+    pub fn log_density(&self, x: Pose2) -> f64 {
+        let s = self.sigmas();
+        let d = self.prev.between(x);
+        let r = [
+            d.x - self.step.x,
+            d.y - self.step.y,
+            wrap_angle(d.theta - self.step.theta),
+        ];
+        -0.5 * (0..3).map(|i| (r[i] / s[i]).powi(2)).sum::<f64>()
+    }
+
+    /// Its information matrix over world (x, y, θ) near the predicted pose.
+    pub fn information(&self) -> Matrix3<f64> {
+        let (sn, cs) = self.prev.theta.sin_cos();
+        // r = R(−θ_prev) (x − x_prev) − step: the Jacobian's rotation block is R(−θ_prev).
+        let j = Matrix3::new(cs, sn, 0.0, -sn, cs, 0.0, 0.0, 0.0, 1.0);
+        let s = self.sigmas();
+        let w = Matrix3::from_diagonal(&Vector3::new(
+            1.0 / (s[0] * s[0]),
+            1.0 / (s[1] * s[1]),
+            1.0 / (s[2] * s[2]),
+        ));
+        j.transpose() * w * j
     }
 }
 

@@ -39,29 +39,27 @@ pub fn for_each_cell_on_line_by_tile(
     let mut c = from;
     let mut offset = c.offset_in_tile();
     visitor.enter(c.tile());
-    walk(from, to, |step| match step {
-        Step::X(s) => {
-            c.x += s;
-            // The column inside the tile wrapped: a new tile.
-            if c.x & mask == (if s > 0 { 0 } else { mask }) {
-                visitor.enter(c.tile());
-                offset = c.offset_in_tile();
-            } else {
-                offset = offset.wrapping_add(s as usize);
+    walk(from, to, |step| {
+        // The coordinate that moved, its step, and the offset's stride along it.
+        let (coord, s, stride) = match step {
+            Step::Visit => return visitor.cell(offset),
+            Step::X(s) => {
+                c.x += s;
+                (c.x, s, 1)
             }
-            true
-        }
-        Step::Y(s) => {
-            c.y += s;
-            if c.y & mask == (if s > 0 { 0 } else { mask }) {
-                visitor.enter(c.tile());
-                offset = c.offset_in_tile();
-            } else {
-                offset = offset.wrapping_add((s as isize * TILE_SIZE as isize) as usize);
+            Step::Y(s) => {
+                c.y += s;
+                (c.y, s, TILE_SIZE as isize)
             }
-            true
+        };
+        // The coordinate inside the tile wrapped: a new tile.
+        if coord & mask == (if s > 0 { 0 } else { mask }) {
+            visitor.enter(c.tile());
+            offset = c.offset_in_tile();
+        } else {
+            offset = offset.wrapping_add((s as isize * stride) as usize);
         }
-        Step::Visit => visitor.cell(offset),
+        true
     });
 }
 

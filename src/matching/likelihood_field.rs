@@ -164,6 +164,35 @@ impl Default for FieldTile {
     }
 }
 
+/// The tiles the box `lo..=hi` touches, each with the box's columns and rows inside it
+/// (inclusive ranges of cell indices).
+fn tiles_in_box(
+    lo: CellIndex,
+    hi: CellIndex,
+) -> impl Iterator<Item = (TileIndex, (i32, i32), (i32, i32))> {
+    let (tlo, thi) = (lo.tile(), hi.tile());
+    (tlo.y..=thi.y).flat_map(move |ty| {
+        (tlo.x..=thi.x).map(move |tx| {
+            let ti = TileIndex { x: tx, y: ty };
+            let base = ti.cell(0, 0);
+            let last = TILE_SIZE as i32 - 1;
+            (
+                ti,
+                (lo.x.max(base.x), hi.x.min(base.x + last)),
+                (lo.y.max(base.y), hi.y.min(base.y + last)),
+            )
+        })
+    })
+}
+
+/// `dst[i] = max(dst[i], src[i])`, in a form the compiler vectorises.
+#[inline]
+fn max_into(dst: &mut [u16], src: &[u16]) {
+    for (d, &k) in dst.iter_mut().zip(src) {
+        *d = (*d).max(k);
+    }
+}
+
 /// The likelihood field of one grid.
 #[derive(Clone)]
 pub struct LikelihoodField {
@@ -252,21 +281,15 @@ impl LikelihoodField {
         hi: CellIndex,
         mut f: impl FnMut(&mut [u16], i32, i32),
     ) {
-        let (tlo, thi) = (lo.tile(), hi.tile());
-        for ty in tlo.y..=thi.y {
-            for tx in tlo.x..=thi.x {
-                let ti = TileIndex { x: tx, y: ty };
-                let base = ti.cell(0, 0);
-                let (x0, x1) = (lo.x.max(base.x), hi.x.min(base.x + TILE_SIZE as i32 - 1));
-                let (y0, y1) = (lo.y.max(base.y), hi.y.min(base.y + TILE_SIZE as i32 - 1));
-                let Some(tile) = self.tiles.get_mut(ti) else {
-                    continue;
-                };
-                for y in y0..=y1 {
-                    let row = ((y - base.y) as usize) * TILE_SIZE;
-                    let cells = row + (x0 - base.x) as usize..=row + (x1 - base.x) as usize;
-                    f(&mut tile.0[cells], x0, y);
-                }
+        for (ti, (x0, x1), (y0, y1)) in tiles_in_box(lo, hi) {
+            let Some(tile) = self.tiles.get_mut(ti) else {
+                continue;
+            };
+            let base = ti.cell(0, 0);
+            for y in y0..=y1 {
+                let row = ((y - base.y) as usize) * TILE_SIZE;
+                let cells = row + (x0 - base.x) as usize..=row + (x1 - base.x) as usize;
+                f(&mut tile.0[cells], x0, y);
             }
         }
     }
@@ -284,10 +307,7 @@ impl LikelihoodField {
         let side = (2 * r + 1) as usize;
         self.for_each_row_in_box(lo, hi, |row, x0, y| {
             let start = (y - c.y + r) as usize * side + (x0 - c.x + r) as usize;
-            let ks = &kernel[start..start + row.len()];
-            for (v, &k) in row.iter_mut().zip(ks) {
-                *v = (*v).max(k);
-            }
+            max_into(row, &kernel[start..start + row.len()]);
         });
     }
 
@@ -303,10 +323,7 @@ impl LikelihoodField {
             for dx in -r..=r {
                 let k = self.kernel[((dy + r) * side + dx + r) as usize];
                 let q = CellIndex::new(c.x + dx, c.y + dy);
-                let v = self
-                    .tiles
-                    .get(q.tile())
-                    .map_or(0, |t| t.0[q.offset_in_tile()]);
+                let v = self.stored(q);
                 if k > 0 && v <= k {
                     scratch.candidates.push(q);
                     cand_lo = CellIndex::new(cand_lo.x.min(q.x), cand_lo.y.min(q.y));
@@ -324,22 +341,16 @@ impl LikelihoodField {
             CellIndex::new(cand_lo.x - r, cand_lo.y - r),
             CellIndex::new(cand_hi.x + r, cand_hi.y + r),
         );
-        let (tlo, thi) = (lo.tile(), hi.tile());
-        for ty in tlo.y..=thi.y {
-            for tx in tlo.x..=thi.x {
-                let ti = TileIndex { x: tx, y: ty };
-                let Some(tile) = grid.tile(ti).filter(|t| t.occupied_count() > 0) else {
-                    continue;
-                };
-                let base = ti.cell(0, 0);
-                let (x0, x1) = (lo.x.max(base.x), hi.x.min(base.x + TILE_SIZE as i32 - 1));
-                let (y0, y1) = (lo.y.max(base.y), hi.y.min(base.y + TILE_SIZE as i32 - 1));
-                for y in y0..=y1 {
-                    let row = ((y - base.y) as usize) * TILE_SIZE;
-                    for x in x0..=x1 {
-                        if crate::grid::is_occupied_raw(tile.raw(row + (x - base.x) as usize)) {
-                            scratch.occupied.push(CellIndex::new(x, y));
-                        }
+        for (ti, (x0, x1), (y0, y1)) in tiles_in_box(lo, hi) {
+            let Some(tile) = grid.tile(ti).filter(|t| t.occupied_count() > 0) else {
+                continue;
+            };
+            let base = ti.cell(0, 0);
+            for y in y0..=y1 {
+                let row = ((y - base.y) as usize) * TILE_SIZE;
+                for x in x0..=x1 {
+                    if crate::grid::is_occupied_raw(tile.raw(row + (x - base.x) as usize)) {
+                        scratch.occupied.push(CellIndex::new(x, y));
                     }
                 }
             }
@@ -361,22 +372,13 @@ impl LikelihoodField {
             for y in y0..=y1 {
                 let k0 = ((y - o.y + r) * side + (x0 - o.x + r)) as usize;
                 let b0 = (y - cand_lo.y) as usize * bw + (x0 - cand_lo.x) as usize;
-                for (b, &k) in scratch.best[b0..b0 + n]
-                    .iter_mut()
-                    .zip(&self.kernel[k0..k0 + n])
-                {
-                    *b = (*b).max(k);
-                }
+                max_into(&mut scratch.best[b0..b0 + n], &self.kernel[k0..k0 + n]);
             }
         }
         for i in 0..scratch.candidates.len() {
             let q = scratch.candidates[i];
             let best = scratch.best[(q.y - cand_lo.y) as usize * bw + (q.x - cand_lo.x) as usize];
-            let current = self
-                .tiles
-                .get(q.tile())
-                .map_or(0, |t| t.0[q.offset_in_tile()]);
-            if current != best {
+            if self.stored(q) != best {
                 self.cover(q, q);
                 if let Some(t) = self.tiles.get_mut(q.tile()) {
                     t.0[q.offset_in_tile()] = best;
@@ -401,20 +403,24 @@ impl LikelihoodField {
         }
     }
 
+    /// Stored (fixed-point) value of one cell; 0 where no tile exists.
+    #[inline]
+    fn stored(&self, c: CellIndex) -> u16 {
+        self.tiles
+            .get(c.tile())
+            .map_or(0, |t| t.0[c.offset_in_tile()])
+    }
+
     /// Stored (fixed-point) value of one cell, as `f32`.
     #[inline]
     fn raw(&self, c: CellIndex) -> f32 {
-        self.tiles
-            .get(c.tile())
-            .map_or(0.0, |t| t.0[c.offset_in_tile()] as f32)
+        self.stored(c) as f32
     }
 
     /// Field value of one cell.
     #[inline]
     pub fn value(&self, c: CellIndex) -> f32 {
-        self.tiles
-            .get(c.tile())
-            .map_or(0.0, |t| t.0[c.offset_in_tile()] as f32 / FIELD_SCALE)
+        self.stored(c) as f32 / FIELD_SCALE
     }
 
     /// The field over the cells `lo..=hi` (inclusive corners) as a dense [`ScorePatch`] for
