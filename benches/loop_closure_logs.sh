@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The back end on the real logs: relations error and phase timings (stats.json) of
-# `gridslam map` with the back end (default) and without it (--no-loop-closure), per seed,
+# `gridslam map` with the back end (default), with it but without the submap edges
+# (--no-submap-edges: consecutive edges only) and without it (--no-loop-closure), per seed,
 # then the medians, as the README reports.
 #
 # usage: benches/loop_closure_logs.sh [DATA_DIR] [SEEDS] [PARTICLES] [LOGS]
@@ -16,8 +17,8 @@ bin=target/release/gridslam
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 for log in $logs; do
-  for mode in backend no-loop-closure; do
-    flag=""; [ "$mode" = no-loop-closure ] && flag="--no-loop-closure"
+  for mode in backend no-submap-edges no-loop-closure; do
+    flag=""; [ "$mode" != backend ] && flag="--$mode"
     for seed in $(seq 0 $((seeds - 1))); do
       out="$work/$log-$mode-$seed"
       "$bin" map "$data/$log.clf.bz2" -o "$out" -q --particles "$particles" --seed "$seed" $flag

@@ -158,14 +158,15 @@ fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
 
 #[test]
 fn a_log_read_again_from_the_file_maps_as_the_one_held_in_memory() {
-    // The faults log closes loops, so the back end's kept scans are used too.
+    // Two particles close the loop log's lap in the back end, so the optimised poses of
+    // the kept scans are used too.
     let tmp = tempfile::tempdir().unwrap();
-    let log = maps("faults").join("log.clf.gz");
+    let log = maps("loop").join("log.clf.gz");
     let run = |name: &str, extra: &[&str]| {
         let out = tmp.path().join(name);
         map_into(
             &out,
-            &[&["--seed", "3", "--particles", "6"][..], extra].concat(),
+            &[&["--seed", "3", "--particles", "2"][..], extra].concat(),
             &log,
         );
         out

@@ -46,6 +46,9 @@ pub struct BackendConfig {
     pub min_score: f64,
     /// Use every (N+1)-th hit beam of a scan for the closure search.
     pub beam_skip: usize,
+    /// Whether every node is also tied to the anchors of its own submap and the previous
+    /// one (with the consecutive edges' information), not only to its neighbours.
+    pub submap_edges: bool,
     /// Standard deviation of a consecutive edge (the filter's relative pose), metres.
     pub sequential_sigma_m: f64,
     /// ... and in heading, radians.
@@ -85,6 +88,7 @@ impl Default for BackendConfig {
             window_angular_max_rad: 0.3,
             min_score: 0.55,
             beam_skip: 1,
+            submap_edges: true,
             sequential_sigma_m: 0.05,
             sequential_sigma_rad: 0.01,
             closure_sigma_m: 0.05,

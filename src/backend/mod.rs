@@ -149,10 +149,11 @@ pub fn close_loops(
 
     // 3. The graph: the filter's chain plus every closure found.
     let t1 = Instant::now();
-    let chain = PoseGraph::chain(
-        &poses,
-        diagonal_information(cfg.sequential_sigma_m, cfg.sequential_sigma_rad),
-    );
+    let sequential_info = diagonal_information(cfg.sequential_sigma_m, cfg.sequential_sigma_rad);
+    let mut chain = PoseGraph::chain(&poses, sequential_info);
+    if cfg.submap_edges {
+        chain.add_submap_edges(&submaps, sequential_info);
+    }
     let closure_info = diagonal_information(cfg.closure_sigma_m, cfg.closure_sigma_rad);
     let closure_edges: Vec<Edge> = found
         .iter()

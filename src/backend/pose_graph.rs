@@ -3,6 +3,7 @@
 //! graph-based SLAM", 2010, sec. III). Building the problem lives here; solving it in
 //! [`super::solver`].
 
+use super::submaps::Submap;
 use crate::geometry::{wrap_angle, Pose2};
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
@@ -13,6 +14,9 @@ use serde::Serialize;
 pub enum EdgeKind {
     /// Consecutive processed poses, as the filter related them (no robust loss).
     Sequential,
+    /// A node and the anchor of a submap it was matched into, as the filter related them
+    /// (no robust loss; Hess et al. 2016 sec. V-A).
+    Submap,
     /// A loop closure found by matching a scan against an older submap (robust loss).
     Closure,
 }
@@ -65,6 +69,31 @@ impl PoseGraph {
         PoseGraph {
             nodes: poses.to_vec(),
             edges,
+        }
+    }
+
+    /// Ties every node of each submap to the submap's anchor and to the previous submap's
+    /// (the map a node was matched against covers both: two submaps active at a time, as
+    /// Hess et al. 2016 sec. V-A keep them), at the relative pose the nodes have now, with
+    /// `information`. Where the chain alone lets the heading wander a little at every edge,
+    /// these hold it over tens of nodes. `submaps` cover the nodes in order.
+    pub fn add_submap_edges(&mut self, submaps: &[Submap], information: Matrix3<f64>) {
+        for (s, sm) in submaps.iter().enumerate() {
+            let previous = s.checked_sub(1).map(|p| submaps[p].anchor);
+            for node in sm.first..=sm.last {
+                for anchor in std::iter::once(sm.anchor).chain(previous) {
+                    if anchor == node {
+                        continue;
+                    }
+                    self.edges.push(Edge {
+                        from: anchor,
+                        to: node,
+                        measurement: self.nodes[anchor].between(self.nodes[node]),
+                        information,
+                        kind: EdgeKind::Submap,
+                    });
+                }
+            }
         }
     }
 

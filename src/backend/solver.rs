@@ -93,7 +93,7 @@ pub fn total_cost(graph: &PoseGraph, nodes: &[Pose2], cfg: &SolverConfig) -> f64
         .map(|e| {
             let s = edge_chi2(e, nodes);
             match e.kind {
-                EdgeKind::Sequential => s,
+                EdgeKind::Sequential | EdgeKind::Submap => s,
                 EdgeKind::Closure => cfg.loss.cost(s, cfg.loss_scale),
             }
         })

@@ -172,3 +172,75 @@ fn an_edge_to_a_missing_node_is_an_error() {
         "{err}"
     );
 }
+
+/// An exact 400-node loop and one closure at its end 0.5° and 5 cm off, as a closure
+/// scored just above the threshold can be. Chained only by consecutive edges, the solver
+/// absorbs the error by turning every edge a little and bends the middle of the loop; with
+/// every node also tied to its submaps' anchors it leaves the error in the closure.
+#[test]
+fn submap_edges_keep_a_slightly_wrong_closure_from_bending_an_exact_loop() {
+    let truth = square_loop(100);
+    let last = truth.len() - 1;
+    let off = Pose2::new(0.05, 0.0, 0.5f64.to_radians());
+    let closure = truth[0].between(truth[last]).compose(off);
+    let path: Vec<f64> = (0..truth.len()).map(|k| k as f64).collect();
+    let submaps =
+        crate::backend::split_into_submaps(&path, &crate::backend::BackendConfig::default());
+    let bend = |with_submap_edges: bool| {
+        let info = diagonal_information(0.05, 0.01);
+        let mut g = PoseGraph::chain(&truth, info);
+        if with_submap_edges {
+            g.add_submap_edges(&submaps, info);
+        }
+        g.add_closure(0, last, closure, diagonal_information(0.05, 0.02));
+        let (nodes, _) = optimize(&g, &cfg(RobustLoss::Cauchy)).unwrap();
+        max_error(&nodes, &truth)
+    };
+    let (chain_only, with_submaps) = (bend(false), bend(true));
+    eprintln!("largest shift: chain only {chain_only:.3} m, with submap edges {with_submaps:.3} m");
+    assert!(
+        chain_only > 0.2,
+        "the chain alone did not bend: {chain_only} m"
+    );
+    assert!(
+        with_submaps < 0.3 * chain_only,
+        "submap edges: {with_submaps} m against {chain_only} m"
+    );
+}
+
+#[test]
+fn submap_edges_tie_each_node_to_its_own_and_the_previous_anchor() {
+    let poses = square_loop(10);
+    let path: Vec<f64> = (0..poses.len()).map(|k| k as f64).collect();
+    let cfg = crate::backend::BackendConfig {
+        submap_length_m: 9.0,
+        ..Default::default()
+    };
+    let submaps = crate::backend::split_into_submaps(&path, &cfg);
+    assert!(submaps.len() >= 4);
+    let mut g = PoseGraph::chain(&poses, diagonal_information(0.05, 0.01));
+    let chained = g.edges.len();
+    g.add_submap_edges(&submaps, diagonal_information(0.05, 0.01));
+    let added: Vec<&Edge> = g.edges[chained..].iter().collect();
+    for (s, sm) in submaps.iter().enumerate() {
+        for node in sm.first..=sm.last {
+            let mut anchors: Vec<usize> = added
+                .iter()
+                .filter(|e| e.to == node)
+                .map(|e| e.from)
+                .collect();
+            anchors.sort_unstable();
+            let mut expect: Vec<usize> = std::iter::once(sm.anchor)
+                .chain(s.checked_sub(1).map(|p| submaps[p].anchor))
+                .filter(|&a| a != node)
+                .collect();
+            expect.sort_unstable();
+            assert_eq!(anchors, expect, "node {node} of submap {s}");
+        }
+    }
+    assert!(added.iter().all(|e| e.kind == EdgeKind::Submap));
+    // At the poses they were made from, they cost nothing.
+    assert!(added
+        .iter()
+        .all(|e| crate::backend::edge_chi2(e, &g.nodes) < 1e-18));
+}

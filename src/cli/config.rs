@@ -214,6 +214,9 @@ pub struct BackendFlags {
     /// Use every (N+1)-th beam in the closure search (default 1).
     #[arg(long, value_name = "N")]
     pub closure_beam_skip: Option<usize>,
+    /// Tie nodes only to their neighbours, not also to their submaps' anchors.
+    #[arg(long)]
+    pub no_submap_edges: bool,
     /// Std. dev. of consecutive pose-graph edges, metres (default 0.05).
     #[arg(long, value_name = "M")]
     pub sequential_sigma: Option<f64>,
@@ -310,6 +313,9 @@ impl BackendFlags {
         }
         if let Some(v) = self.closure_beam_skip {
             b.beam_skip = v;
+        }
+        if self.no_submap_edges {
+            b.submap_edges = false;
         }
         if let Some(v) = self.sequential_sigma {
             b.sequential_sigma_m = v;
@@ -414,6 +420,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ),
     ("backend.min_score", "--closure-min-score"),
     ("backend.beam_skip", "--closure-beam-skip"),
+    ("backend.submap_edges", "--no-submap-edges"),
     ("backend.sequential_sigma_m", "--sequential-sigma"),
     ("backend.sequential_sigma_rad", "--sequential-sigma-angle"),
     ("backend.closure_sigma_m", "--closure-sigma"),
