@@ -271,6 +271,25 @@ fn the_wide_search_maps_the_fault_log_that_the_hill_climb_alone_cannot() {
     );
 }
 
+#[test]
+fn the_fault_log_maps_on_every_seed_when_the_wide_search_tests_the_odometry_not_a_sample() {
+    // With the wide search climbing from the best particle's motion sample, seed 3 failed
+    // (measured 0.62 m, with the trigger at 0.7 or 0.8) and seed 1 at 0.7 (0.26 m): a
+    // sample drawn far off triggered the search, and its own noise was handed to half the
+    // particles as a correction. Climbing from the noise-free prediction, the search
+    // answers only for the odometry.
+    let b = bundled("faults");
+    for seed in 0..5 {
+        let cfg = MapperConfig {
+            seed,
+            ..Default::default()
+        };
+        let (e, q) = map_and_measure(&b, &cfg);
+        eprintln!("faults, seed {seed}: ATE {e:.4} m, {q}");
+        assert!(e < 0.06, "seed {seed}: ATE {e} m");
+    }
+}
+
 /// The map check of `cfg` on a bundled log: (ATE, the check's report).
 fn map_and_check(b: &Bundled, cfg: &MapperConfig) -> (f64, gridslam::check::CheckReport) {
     let (out, e) = map_bundled(b, cfg);
@@ -538,5 +557,37 @@ fn the_gaussian_proposal_on_its_axes_keeps_a_plain_corridor_at_its_true_length()
         err.abs() < 0.01,
         "corridor length off by {:+.2} %",
         100.0 * err
+    );
+}
+
+#[test]
+fn a_climb_stuck_far_from_the_prediction_restarts_there_and_the_long_loop_does_not_diverge() {
+    // The 1 km loop at seed 0: in the south corridor, motion samples drawn 16-40° off the
+    // odometry climb into local optima that score half the true heading's. Tempered by
+    // GMapping's 1 / (ogain · N), their weight deficit (~500 nats) leaves them a few
+    // per cent of the weight; one survives a resampling 40 scans later, by when its map is
+    // rotated consistently with its poses, and it takes over (measured: ATE 16.4 m).
+    // Restarting such climbs from the noise-free prediction, and taking that end when the
+    // first is dead weight (below 1/N of it after smoothing), removes those particles.
+    let b = bundled("long_loop");
+    let mut cfg = MapperConfig::default();
+    cfg.backend.enabled = false;
+    let (out, with) = map_bundled(&b, &cfg);
+    let restarts: usize = out.stats.iter().map(|s| s.climb_restarts).sum();
+    let climbs = out.stats.len() * cfg.particles;
+    cfg.restart_stuck_climbs = false;
+    let (_, without) = map_bundled(&b, &cfg);
+    eprintln!(
+        "long loop, seed 0: ATE {with:.3} m with restarts ({restarts} of {climbs} climbs), \
+         {without:.3} m without"
+    );
+    assert!(with < 0.3, "ATE {with} m with the restarts");
+    assert!(
+        without > 1.0,
+        "seed 0 no longer diverges without them ({without} m)"
+    );
+    assert!(
+        restarts > 0 && restarts * 20 < climbs,
+        "{restarts} restarts of {climbs} climbs"
     );
 }

@@ -22,6 +22,10 @@ pub struct FilterFlags {
     /// ... or this much rotation, radians [GMapping: angularUpdate] (default 0.5).
     #[arg(long, value_name = "RAD")]
     pub angular_update: Option<f64>,
+    /// Keep every hill climb from the motion sample, even one that a climb from the
+    /// particle's noise-free prediction outweighs N to 1 (default: take the latter).
+    #[arg(long)]
+    pub no_climb_restart: bool,
     /// Resample when Neff < this × particles [GMapping: resampleThreshold] (default 0.5).
     #[arg(long, value_name = "FRACTION")]
     pub resample_threshold: Option<f64>,
@@ -363,6 +367,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("linear_update_m", "--linear-update"),
     ("angular_update_rad", "--angular-update"),
     ("resample_threshold", "--resample-threshold"),
+    ("restart_stuck_climbs", "--no-climb-restart"),
     ("ogain", "--ogain"),
     ("motion.srr", "--srr"),
     ("motion.srt", "--srt"),
@@ -462,6 +467,9 @@ impl FilterFlags {
         set!(self.linear_update, cfg.linear_update_m);
         set!(self.angular_update, cfg.angular_update_rad);
         set!(self.resample_threshold, cfg.resample_threshold);
+        if self.no_climb_restart {
+            cfg.restart_stuck_climbs = false;
+        }
         set!(self.max_usable_range, cfg.max_usable_range_m);
         set!(self.srr, cfg.motion.srr);
         set!(self.srt, cfg.motion.srt);

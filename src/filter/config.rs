@@ -37,6 +37,11 @@ pub struct MapperConfig {
     /// An odometry step longer than this between two scans is taken as a glitch and
     /// replaced by no motion (counted in the statistics), metres.
     pub max_odometry_step_m: f64,
+    /// A particle whose hill climb from its motion sample ends scoring below its own
+    /// noise-free prediction (the odometry step from its last pose) climbs again from that
+    /// prediction, and takes that end when the first one's smoothed weight would be below
+    /// 1/N of it (log-likelihood gap over `ogain · N · ln N`).
+    pub restart_stuck_climbs: bool,
     /// The proposal the particles' poses are drawn from: `gmapping` (the matcher's mode)
     /// or `gaussian` (the paper's Gaussian around it).
     pub proposal: ProposalKind,
@@ -103,6 +108,7 @@ impl Default for MapperConfig {
             resample_threshold: 0.5,
             ogain: 3.0,
             max_odometry_step_m: 5.0,
+            restart_stuck_climbs: true,
             motion: MotionModelConfig::default(),
             matcher: MatcherConfig::default(),
             field: FieldConfig::default(),

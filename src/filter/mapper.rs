@@ -12,7 +12,7 @@ use super::wide_search::{WideOutcome, WideSearch};
 use crate::geometry::Pose2;
 use crate::grid::{GridError, GridGeometry, InsertScratch, TiledGrid, WorldBeam};
 use crate::log::Scan;
-use crate::matching::{hill_climb, scan_log_likelihood, LikelihoodField, PreparedScan};
+use crate::matching::{hill_climb, scan_log_likelihood, scan_score, LikelihoodField, PreparedScan};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
@@ -80,6 +80,9 @@ pub struct StepStats {
     pub accepted_share: f64,
     /// Mean number of score evaluations per match.
     pub mean_evaluations: f64,
+    /// Particles whose climb from the motion sample ended below their noise-free
+    /// prediction and climbed again from it (`restart_stuck_climbs`).
+    pub climb_restarts: usize,
     /// Bytes held by all particles' maps and fields together, each shared tile counted
     /// once; measured every `MAP_BYTES_EVERY` processed scans (it walks every tile).
     pub map_bytes: Option<u64>,
@@ -106,6 +109,7 @@ struct StepResult {
     score: f64,
     accepted: bool,
     evaluations: u32,
+    restarted: bool,
     sigmas: Option<[f64; 3]>,
 }
 
@@ -296,6 +300,7 @@ impl Mapper {
             mean_score: 0.0,
             accepted_share: 0.0,
             mean_evaluations: 0.0,
+            climb_restarts: 0,
             map_bytes: Some(self.map_bytes()),
             time_s: t0.elapsed().as_secs_f64(),
             wide: WideOutcome::default(),
@@ -321,14 +326,24 @@ impl Mapper {
         let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
         // Wide search: when the odometry put the best particle where its scan fits poorly,
         // search metres around the prediction and move a share of the particles there.
+        // It tests the odometry, so it starts from the best particle's noise-free
+        // prediction (its last pose and the odometry step), not from its motion sample:
+        // the sample's noise is the proposal's (11° per metre at GMapping's srt), and a
+        // sample drawn far off would trigger the search and hand its own error to every
+        // other particle as a correction.
         let best_index = self.best_index();
         let best = &self.particles[best_index];
+        let best_prediction = best
+            .trajectory
+            .last()
+            .map_or(best.pose, |(_, q)| q)
+            .compose(step_since);
         let mut wide = self.wide.run(
             &cfg.wide,
             &cfg.matcher,
             &best.field,
             &best.grid,
-            best.pose,
+            best_prediction,
             &prepared.hits,
             path_m,
         );
@@ -355,13 +370,9 @@ impl Mapper {
                 steps[i] = step_since.compose(c);
             }
         }
-        // The wide search already climbed from the best particle's prediction; reuse that
-        // match unless the correction moved the particle.
-        let reuse = wide
-            .local_match
-            .filter(|_| steps[best_index] == step_since)
-            .map(|m| (best_index, m));
         let seed = cfg.seed;
+        // The log-likelihood gap at which a particle's smoothed weight is 1/N of another's.
+        let dead_gap = cfg.ogain * n as f64 * (n as f64).ln();
         let results: Vec<Result<StepResult, GridError>> = self
             .particles
             .par_iter_mut()
@@ -373,11 +384,34 @@ impl Mapper {
                 |beams, (i, ((p, scratch), &step))| {
                     // Match: the mode of the observation likelihood near the predicted pose
                     // (G07 sec. IV, the scan-matching step of the improved proposal).
-                    let m = match reuse {
-                        Some((j, m)) if j == i => m,
-                        _ => hill_climb(&p.field, p.pose, &prepared.hits, &cfg.matcher),
-                    };
+                    let mut m = hill_climb(&p.field, p.pose, &prepared.hits, &cfg.matcher);
                     let floor = cfg.matcher.unmatched_beam_log_likelihood;
+                    let prev = p.trajectory.last().map_or(p.pose, |(_, q)| q);
+                    let mut restarted = false;
+                    if cfg.restart_stuck_climbs {
+                        // A climb from the motion sample that ends below the noise-free
+                        // prediction may have stopped in a spurious optimum (a heading
+                        // drawn 20° off). Climb again from the prediction; take that end
+                        // only when the first is dead by the filter's own weighting: its
+                        // smoothed weight below 1/N of the second's, which no resampling
+                        // would keep. Such a particle could otherwise survive, carry a
+                        // rotated map that later scans no longer contradict, and take
+                        // over. Ends that differ by less (a corridor's ridge of equal
+                        // scores) are left alone, so the particles keep their spread.
+                        let predicted = prev.compose(step);
+                        if scan_score(&p.field, predicted, &prepared.hits) > m.score {
+                            let again =
+                                hill_climb(&p.field, predicted, &prepared.hits, &cfg.matcher);
+                            let evaluations = m.evaluations + again.evaluations + 1;
+                            let ll =
+                                |pose| scan_log_likelihood(&p.field, pose, &prepared.hits, floor);
+                            if ll(again.pose) - ll(m.pose) > dead_gap {
+                                m = again;
+                                restarted = true;
+                            }
+                            m.evaluations = evaluations;
+                        }
+                    }
                     let (pose, l, sigmas) = match cfg.proposal {
                         // GMapping: the mode, weighted by the likelihood there:
                         // w_t = w_{t-1} · p(z_t | m, x_t) (G07 eq. (4), GMapping's form).
@@ -388,7 +422,6 @@ impl Mapper {
                         // The paper: draw from the Gaussian around the mode, weight by η
                         // (G07 eqs. (15)-(19)).
                         ProposalKind::Gaussian => {
-                            let prev = p.trajectory.last().map_or(p.pose, |(_, q)| q);
                             let prior = MotionPrior::new(&cfg.motion, prev, step);
                             let g = gaussian_proposal::fit(
                                 &p.field,
@@ -419,6 +452,7 @@ impl Mapper {
                         score: m.score,
                         accepted: m.accepted,
                         evaluations: m.evaluations,
+                        restarted,
                         sigmas,
                     })
                 },
@@ -427,6 +461,7 @@ impl Mapper {
         let mut score_sum = 0.0;
         let mut accepted = 0usize;
         let mut evaluations = 0u64;
+        let mut climb_restarts = 0usize;
         let mut sigma_sum = [0.0f64; 3];
         for r in results {
             let r = r.map_err(|source| MapperError::Grid {
@@ -437,6 +472,7 @@ impl Mapper {
             score_sum += r.score;
             accepted += r.accepted as usize;
             evaluations += r.evaluations as u64;
+            climb_restarts += r.restarted as usize;
             if let Some(s) = r.sigmas {
                 for (a, b) in sigma_sum.iter_mut().zip(s) {
                     *a += b;
@@ -486,6 +522,7 @@ impl Mapper {
             mean_score: score_sum / n as f64,
             accepted_share: accepted as f64 / n as f64,
             mean_evaluations: evaluations as f64 / n as f64,
+            climb_restarts,
             map_bytes,
             time_s: t0.elapsed().as_secs_f64(),
             wide,

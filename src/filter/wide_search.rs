@@ -35,8 +35,8 @@
 use crate::geometry::Pose2;
 use crate::grid::TiledGrid;
 use crate::matching::{
-    branch_and_bound, branch_and_bound_outside, hill_climb, LikelihoodField, MatchResult,
-    MatcherConfig, PrecomputedGrids, ScorePatch, SearchWindow,
+    branch_and_bound, branch_and_bound_outside, hill_climb, LikelihoodField, MatcherConfig,
+    PrecomputedGrids, ScorePatch, SearchWindow,
 };
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -96,7 +96,7 @@ impl Default for WideSearchConfig {
             step_factor: 2.0,
             angular_window_rad: 0.6,
             max_range_m: 20.0,
-            trigger_ratio: 0.7,
+            trigger_ratio: 0.8,
             history: 20,
             min_gain: 0.2,
             accept_ratio: 0.95,
@@ -187,10 +187,6 @@ pub struct WideOutcome {
     pub search_score: Option<f64>,
     /// See `search_score`.
     pub rival_score: Option<f64>,
-    /// The hill climb from the prediction the decision was based on; the filter reuses it
-    /// for the best particle when that particle was not moved.
-    #[serde(skip)]
-    pub local_match: Option<MatchResult>,
     /// Whether the applied correction exceeds 3 standard deviations of the motion model
     /// for the odometry step in some component: the scans overrode the odometry.
     pub beyond_motion_3_sigma: bool,
@@ -224,7 +220,6 @@ impl WideSearch {
         let local = hill_climb(field, predicted, hits, matcher);
         let (local_agreement, local_overlap) = agreement(field, grid, local.pose, hits);
         out.local_agreement = local_agreement;
-        out.local_match = Some(local);
         out.local_overlap = local_overlap;
         let median = median(&self.recent);
         self.recent.push_back(local_agreement);
