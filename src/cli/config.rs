@@ -100,7 +100,7 @@ pub struct FilterFlags {
     /// Wide search: only endpoints this close take part, metres (default 20).
     #[arg(long, value_name = "M")]
     pub wide_max_range: Option<f64>,
-    /// Wide search runs when the local agreement < this × the recent median (default 0.7).
+    /// Wide search runs when the local agreement < this × the recent median (default 0.8).
     #[arg(long, value_name = "RATIO")]
     pub wide_trigger: Option<f64>,
     /// Wide search: number of processed scans the recent median is taken over (default 20).

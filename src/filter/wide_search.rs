@@ -5,7 +5,8 @@
 //! matching", ICRA 2009; Hess et al., ICRA 2016, sec. V).
 //!
 //! **When it runs** (`mode = "auto"`): the best particle's scan is hill-climbed from its
-//! prediction first; if the match's *agreement* (mean likelihood-field value over the beams
+//! noise-free prediction (its last pose and the odometry step: the search tests the
+//! odometry, not the motion sample's noise) first; if the match's *agreement* (mean likelihood-field value over the beams
 //! whose endpoints fall in observed cells) is below `trigger_ratio` times the median
 //! agreement of the last `history` processed scans, the local match is poor against what
 //! this log normally achieves, and the wide search runs. `mode = "always"` runs it at every
