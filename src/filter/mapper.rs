@@ -81,7 +81,8 @@ pub struct StepStats {
     /// Mean number of score evaluations per match.
     pub mean_evaluations: f64,
     /// Particles whose climb from the motion sample ended below their noise-free
-    /// prediction and climbed again from it (`restart_stuck_climbs`).
+    /// prediction and that took the end of a second climb from it, the first being dead
+    /// weight (`restart_stuck_climbs`).
     pub climb_restarts: usize,
     /// Bytes held by all particles' maps and fields together, each shared tile counted
     /// once; measured every `MAP_BYTES_EVERY` processed scans (it walks every tile).
