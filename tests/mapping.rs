@@ -371,9 +371,9 @@ fn the_map_check_flags_a_true_trajectory_bent_where_the_bent_end_meets_the_start
 
 #[test]
 fn the_back_end_closes_the_loop_that_one_particle_cannot() {
-    // One particle follows its own drift round the loop (measured: ATE 0.29 m without the
+    // One particle follows its own drift round the loop (measured: ATE 0.28 m without the
     // back end); the loop closures against the submaps of the start bring it to
-    // centimetres (measured 0.065 m).
+    // centimetres (measured 0.059 m).
     let b = bundled("loop");
     let mut cfg = MapperConfig {
         particles: 1,
