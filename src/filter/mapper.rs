@@ -12,7 +12,10 @@ use super::wide_search::{WideOutcome, WideSearch};
 use crate::geometry::Pose2;
 use crate::grid::{GridError, GridGeometry, InsertScratch, TiledGrid, WorldBeam};
 use crate::log::Scan;
-use crate::matching::{hill_climb, scan_log_likelihood, scan_score, LikelihoodField, PreparedScan};
+use crate::matching::{
+    hill_climb, scan_log_likelihood, scan_score, LikelihoodField, MatchResult, MatcherConfig,
+    PreparedScan,
+};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
@@ -148,6 +151,40 @@ fn stream(seed: u64, step: usize, slot: usize) -> Pcg64Mcg {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     Pcg64Mcg::seed_from_u64(z ^ (z >> 31))
+}
+
+/// `restart_stuck_climbs`: a climb from the motion sample (`first`) that ends below the
+/// noise-free prediction `predicted` may have stopped in a spurious optimum (a heading
+/// drawn 20° off). Climb again from the prediction; take that end only when the first is
+/// dead by the filter's own weighting: a log-likelihood gap over `dead_gap`, its smoothed
+/// weight below 1/N of the second's, which no resampling would keep. Such a particle could
+/// otherwise survive, carry a rotated map that later scans no longer contradict, and take
+/// over. Ends that differ by less (a corridor's ridge of equal scores) are left alone, so
+/// the particles keep their spread. Returns the match kept (its evaluations count both
+/// climbs) and whether it is the second.
+fn restart_stuck_climb(
+    field: &LikelihoodField,
+    hits: &[[f32; 2]],
+    first: MatchResult,
+    predicted: Pose2,
+    matcher: &MatcherConfig,
+    dead_gap: f64,
+) -> (MatchResult, bool) {
+    if scan_score(field, predicted, hits) <= first.score {
+        return (first, false);
+    }
+    let again = hill_climb(field, predicted, hits, matcher);
+    let evaluations = first.evaluations + again.evaluations + 1;
+    let ll = |pose| scan_log_likelihood(field, pose, hits, matcher.unmatched_beam_log_likelihood);
+    let taken = ll(again.pose) - ll(first.pose) > dead_gap;
+    let kept = if taken { again } else { first };
+    (
+        MatchResult {
+            evaluations,
+            ..kept
+        },
+        taken,
+    )
 }
 
 impl Mapper {
@@ -334,11 +371,7 @@ impl Mapper {
         // other particle as a correction.
         let best_index = self.best_index();
         let best = &self.particles[best_index];
-        let best_prediction = best
-            .trajectory
-            .last()
-            .map_or(best.pose, |(_, q)| q)
-            .compose(step_since);
+        let best_prediction = best.last_processed_pose().compose(step_since);
         let mut wide = self.wide.run(
             &cfg.wide,
             &cfg.matcher,
@@ -387,31 +420,17 @@ impl Mapper {
                     // (G07 sec. IV, the scan-matching step of the improved proposal).
                     let mut m = hill_climb(&p.field, p.pose, &prepared.hits, &cfg.matcher);
                     let floor = cfg.matcher.unmatched_beam_log_likelihood;
-                    let prev = p.trajectory.last().map_or(p.pose, |(_, q)| q);
+                    let prev = p.last_processed_pose();
                     let mut restarted = false;
                     if cfg.restart_stuck_climbs {
-                        // A climb from the motion sample that ends below the noise-free
-                        // prediction may have stopped in a spurious optimum (a heading
-                        // drawn 20° off). Climb again from the prediction; take that end
-                        // only when the first is dead by the filter's own weighting: its
-                        // smoothed weight below 1/N of the second's, which no resampling
-                        // would keep. Such a particle could otherwise survive, carry a
-                        // rotated map that later scans no longer contradict, and take
-                        // over. Ends that differ by less (a corridor's ridge of equal
-                        // scores) are left alone, so the particles keep their spread.
-                        let predicted = prev.compose(step);
-                        if scan_score(&p.field, predicted, &prepared.hits) > m.score {
-                            let again =
-                                hill_climb(&p.field, predicted, &prepared.hits, &cfg.matcher);
-                            let evaluations = m.evaluations + again.evaluations + 1;
-                            let ll =
-                                |pose| scan_log_likelihood(&p.field, pose, &prepared.hits, floor);
-                            if ll(again.pose) - ll(m.pose) > dead_gap {
-                                m = again;
-                                restarted = true;
-                            }
-                            m.evaluations = evaluations;
-                        }
+                        (m, restarted) = restart_stuck_climb(
+                            &p.field,
+                            &prepared.hits,
+                            m,
+                            prev.compose(step),
+                            &cfg.matcher,
+                            dead_gap,
+                        );
                     }
                     let (pose, l, sigmas) = match cfg.proposal {
                         // GMapping: the mode, weighted by the likelihood there:

@@ -22,3 +22,11 @@ pub struct Particle {
     /// Poses at the processed scans.
     pub trajectory: Trajectory,
 }
+
+impl Particle {
+    /// Its pose at the last processed scan (the current pose before the first update);
+    /// composed with the odometry step since, the noise-free prediction.
+    pub fn last_processed_pose(&self) -> Pose2 {
+        self.trajectory.last().map_or(self.pose, |(_, q)| q)
+    }
+}
