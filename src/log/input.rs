@@ -1,6 +1,7 @@
 //! Opening a log file, plain or compressed: the compression is told by the file's first bytes
 //! (gzip `1f 8b`, bzip2 `BZh`), never by its name.
 
+use super::bzip2_blocks::BlockDecoder;
 use super::carmen::{read_all, CarmenReader, ReaderOptions};
 use super::error::LogError;
 use super::record::{Param, Scan};
@@ -76,9 +77,10 @@ pub fn decompressing_reader<R: Read + Send + 'static>(
             BUFFER_BYTES,
             flate2::read::MultiGzDecoder::new(whole),
         )),
+        // Blocks decoded on as many threads as the run's pool has, ahead of the reader.
         Compression::Bzip2 => Box::new(BufReader::with_capacity(
             BUFFER_BYTES,
-            bzip2::read::MultiBzDecoder::new(whole),
+            BlockDecoder::new(whole, rayon::current_num_threads()),
         )),
     };
     Ok((reader, compression))

@@ -1,5 +1,6 @@
 //! Reading and writing robot logs. The mapper consumes [`Scan`]s and never sees a file format.
 
+mod bzip2_blocks;
 mod carmen;
 mod carmen_parse;
 mod carmen_writer;
