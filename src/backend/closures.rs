@@ -128,8 +128,10 @@ pub fn match_candidates(
                 settings.sensor,
                 settings.limits,
             )?;
+            // A submap's candidates in parallel too: the groups are uneven (on Intel
+            // 1 to 60 candidates), so the last large group would otherwise run alone.
             Ok(members
-                .iter()
+                .par_iter()
                 .map(|&k| {
                     let c = candidates[k];
                     let (_, pose) = nodes[c.node];
