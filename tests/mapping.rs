@@ -290,6 +290,52 @@ fn the_fault_log_maps_on_every_seed_when_the_wide_search_tests_the_odometry_not_
     }
 }
 
+/// The fault log's world, route and settings simulated with another seed: other faults at
+/// other places, a log this project did not tune on.
+fn faults_with_sim_seed(seed: u64) -> Bundled {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("maps/faults");
+    let b = bundled("faults");
+    let mut cfg: gridslam::sim::SimConfig =
+        toml::from_str(&std::fs::read_to_string(dir.join("sim.toml")).unwrap()).unwrap();
+    cfg.seed = seed;
+    let text = std::fs::read_to_string(dir.join("route.txt")).unwrap();
+    let route = gridslam::sim::parse_waypoints(&text, "route.txt").unwrap();
+    let sim = gridslam::sim::simulate(&b.world, &route, &cfg).unwrap();
+    Bundled {
+        scans: sim.scans,
+        truth: sim.truth,
+        world: b.world,
+    }
+}
+
+#[test]
+fn odometry_faults_along_a_corridor_are_found_by_climbs_from_the_usual_failures() {
+    // With simulator seeds 3, 6 and 7 (not the bundled log's 1) some faults (a reverse at
+    // scan 396 of seed 2 in a corridor, for one) move the scan along the walls: the local
+    // agreement falls to 0.75-0.8 of the usual only, under the trigger's 0.8, and the
+    // wide search never ran. Measured without the probe: 0.79 / 0.30 / 0.79 m; with it
+    // 0.050 / 0.033 / 0.037 m (seed 2 stays at 0.57 m, 1.20 m without: a stall at
+    // scan 1063 the probe does not catch).
+    for seed in [3, 6, 7] {
+        let b = faults_with_sim_seed(seed);
+        let mut cfg = MapperConfig::default();
+        let (with, _) = map_and_measure(&b, &cfg);
+        cfg.wide.probe_failures = false;
+        let (without, _) = map_and_measure(&b, &cfg);
+        eprintln!(
+            "faults, simulator seed {seed}: ATE {with:.4} m with the probe, {without:.4} m without"
+        );
+        assert!(
+            with < 0.07,
+            "simulator seed {seed}: ATE {with} m with the probe"
+        );
+        assert!(
+            without > 0.2,
+            "simulator seed {seed}: {without} m without the probe"
+        );
+    }
+}
+
 /// The map check of `cfg` on a bundled log: (ATE, the check's report).
 fn map_and_check(b: &Bundled, cfg: &MapperConfig) -> (f64, gridslam::check::CheckReport) {
     let (out, e) = map_bundled(b, cfg);

@@ -122,6 +122,14 @@ pub struct FilterFlags {
     /// See --wide-ambiguity, metres (default 0.5).
     #[arg(long, value_name = "M")]
     pub wide_ambiguity_radius: Option<f64>,
+    /// Wide search: do not also run it when a climb from the odometry step reversed, not
+    /// driven or driven twice fits as well as usual where the local match does not.
+    #[arg(long)]
+    pub no_wide_probe: bool,
+    /// Wide search: a match the probe found is taken when it beats the local one by this
+    /// many median absolute deviations of the recent agreements (default 6).
+    #[arg(long, value_name = "MADS")]
+    pub wide_probe_gain: Option<f64>,
     /// Do not refine every scan's pose against the final map (GMapping's behaviour).
     #[arg(long)]
     pub no_refine: bool,
@@ -393,6 +401,8 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("wide.ambiguity_ratio", "--wide-ambiguity"),
     ("wide.ambiguity_radius_m", "--wide-ambiguity-radius"),
     ("wide.history", "--wide-history"),
+    ("wide.probe_failures", "--no-wide-probe"),
+    ("wide.probe_gain_mads", "--wide-probe-gain"),
     ("check.endpoint_tolerance_m", "--check-tolerance"),
     ("check.window_scans", "--check-window"),
     ("check.see_through_margin_m", "--check-margin"),
@@ -499,6 +509,10 @@ impl FilterFlags {
         set!(self.wide_ambiguity, cfg.wide.ambiguity_ratio);
         set!(self.wide_ambiguity_radius, cfg.wide.ambiguity_radius_m);
         set!(self.wide_history, cfg.wide.history);
+        set!(self.wide_probe_gain, cfg.wide.probe_gain_mads);
+        if self.no_wide_probe {
+            cfg.wide.probe_failures = false;
+        }
         match self.proposal.as_deref() {
             Some("gaussian") => cfg.proposal = ProposalKind::Gaussian,
             Some(_) => cfg.proposal = ProposalKind::Gmapping,

@@ -378,6 +378,7 @@ impl Mapper {
             &best.field,
             &best.grid,
             best_prediction,
+            step_since,
             &prepared.hits,
             path_m,
         );

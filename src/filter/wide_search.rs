@@ -9,8 +9,18 @@
 //! odometry, not the motion sample's noise) first; if the match's *agreement* (mean likelihood-field value over the beams
 //! whose endpoints fall in observed cells) is below `trigger_ratio` times the median
 //! agreement of the last `history` processed scans, the local match is poor against what
-//! this log normally achieves, and the wide search runs. `mode = "always"` runs it at every
-//! processed scan, `"off"` never.
+//! this log normally achieves, and the wide search runs. It also runs when the local match
+//! is below `accept_ratio` times the median (not as good as usual, though not poor) and a
+//! climb from one of the odometry's usual failures does reach it: the step's translation
+//! reversed (a robot backing up logged as driving forward), not driven (wheels slipping)
+//! or driven twice (an encoder stalling for part of the step). In a corridor such an
+//! error moves the scan along the walls, most beams still agree, and the agreement drops
+//! to 0.75-0.85 of the usual only (`maps/faults` made with other simulator seeds); the
+//! three climbs cost a fraction of one search and run only below `accept_ratio`. As the
+//! drop is milder, the evidence asked of the result is stronger: a match found this way
+//! must beat the local one by `probe_gain_mads` times the median absolute deviation of
+//! the recent agreements, not by `min_gain`.
+//! `mode = "always"` runs it at every processed scan, `"off"` never.
 //!
 //! **The window** is `max(linear_window_m, step_factor · s)` in x and y, where `s` is the
 //! odometry's path since the last processed scan (a jump of up to `linear_window_m`;
@@ -87,6 +97,13 @@ pub struct WideSearchConfig {
     pub ambiguity_ratio: f64,
     /// See `ambiguity_ratio`, metres.
     pub ambiguity_radius_m: f64,
+    /// `auto` also runs the search when a climb from the odometry step reversed, not
+    /// driven or driven twice reaches `accept_ratio` where the local match does not.
+    pub probe_failures: bool,
+    /// A match found that way is taken when its agreement exceeds the local one's by this
+    /// many times the median absolute deviation of the recent agreements (instead of
+    /// `min_gain`).
+    pub probe_gain_mads: f64,
 }
 
 impl Default for WideSearchConfig {
@@ -104,6 +121,8 @@ impl Default for WideSearchConfig {
             mixture_share: 0.5,
             ambiguity_ratio: 0.95,
             ambiguity_radius_m: 0.5,
+            probe_failures: true,
+            probe_gain_mads: 6.0,
         }
     }
 }
@@ -128,6 +147,7 @@ impl WideSearchConfig {
         check("mixture_share", self.mixture_share, 0.0, 1.0)?;
         check("ambiguity_ratio", self.ambiguity_ratio, 0.0, 1.0)?;
         check("ambiguity_radius_m", self.ambiguity_radius_m, 0.0, 20.0)?;
+        check("probe_gain_mads", self.probe_gain_mads, 0.0, 1000.0)?;
         if self.history == 0 || self.history > 10_000 {
             return Err(format!(
                 "history is {}, must lie in [1, 10000]",
@@ -171,6 +191,9 @@ pub struct WideOutcome {
     pub ran: bool,
     /// Whether its correction was applied.
     pub applied: bool,
+    /// Whether it ran because a climb from one of the odometry's usual failures fit as
+    /// well as usual where the local match did not (not because the local match was poor).
+    pub probe_found: bool,
     /// The correction, prediction⁻¹ ⊕ wide pose (robot frame), when it ran.
     pub correction: Option<Pose2>,
     /// Agreement of the local match of the best particle.
@@ -200,9 +223,10 @@ pub struct WideSearch {
 }
 
 impl WideSearch {
-    /// Decides whether to search around `predicted` (the best particle's prediction), and
-    /// searches. `path_m` is the odometry's path since the last processed scan. Returns the
-    /// outcome; `correction` is set and `applied` true when the particles should move.
+    /// Decides whether to search around `predicted` (the best particle's prediction, its
+    /// last pose composed with the odometry step `step`), and searches. `path_m` is the
+    /// odometry's path since the last processed scan. Returns the outcome; `correction` is
+    /// set and `applied` true when the particles should move.
     #[allow(clippy::too_many_arguments)]
     pub fn run(
         &mut self,
@@ -211,6 +235,7 @@ impl WideSearch {
         field: &LikelihoodField,
         grid: &TiledGrid,
         predicted: Pose2,
+        step: Pose2,
         hits: &[[f32; 2]],
         path_m: f64,
     ) -> WideOutcome {
@@ -223,12 +248,29 @@ impl WideSearch {
         out.local_agreement = local_agreement;
         out.local_overlap = local_overlap;
         let median = median(&self.recent);
+        let scatter = median.map(|m| mad(&self.recent, m));
         self.recent.push_back(local_agreement);
         if self.recent.len() > cfg.history {
             self.recent.pop_front();
         }
         let poor = median.is_some_and(|m| local_agreement < cfg.trigger_ratio * m);
-        if !(cfg.mode == WideSearchMode::Always || poor) {
+        // The gain a match found from a failure hypothesis must show: far outside the
+        // scatter of this log's agreements (on ACES the probe's false finds gained 1.7-3.2
+        // times it, the faults it found in simulated logs and FR079 11-23 times).
+        let probe_gain = scatter.map_or(f64::INFINITY, |d| cfg.probe_gain_mads * d);
+        if cfg.mode == WideSearchMode::Auto && cfg.probe_failures && !poor {
+            out.probe_found = median.is_some_and(|m| {
+                local_agreement < cfg.accept_ratio * m
+                    && odometry_failures(predicted, step).any(|start| {
+                        let p = hill_climb(field, start, hits, matcher);
+                        let (a, o) = agreement(field, grid, p.pose, hits);
+                        a >= cfg.accept_ratio * m
+                            && a > local_agreement + probe_gain
+                            && o >= 0.5 * local_overlap
+                    })
+            });
+        }
+        if !(cfg.mode == WideSearchMode::Always || poor || out.probe_found) {
             return out;
         }
         out.ran = true;
@@ -286,8 +328,13 @@ impl WideSearch {
         out.wide_overlap = Some(wide_overlap);
         out.correction = Some(predicted.between(wide.pose));
         let typical = median.unwrap_or(wide_agreement);
+        let gain = if out.probe_found {
+            probe_gain
+        } else {
+            cfg.min_gain
+        };
         out.applied = rival.is_none()
-            && wide_agreement > local_agreement + cfg.min_gain
+            && wide_agreement > local_agreement + gain
             && wide_agreement >= cfg.accept_ratio * typical
             && wide_overlap >= 0.5 * local_overlap;
         if out.applied {
@@ -298,6 +345,16 @@ impl WideSearch {
         }
         out
     }
+}
+
+/// The poses the robot would be at if the odometry's step (`predicted` is the last pose
+/// composed with `step`) had its translation reversed, not driven or driven twice; the
+/// heading change is kept.
+fn odometry_failures(predicted: Pose2, step: Pose2) -> impl Iterator<Item = Pose2> {
+    let base = predicted.compose(step.inverse());
+    [-1.0, 0.0, 2.0]
+        .into_iter()
+        .map(move |f| base.compose(Pose2::new(f * step.x, f * step.y, step.theta)))
 }
 
 /// Levels of the precomputed grids: blocks of up to 2^5 = 32 cells (3.2 m at 10 cm).
@@ -326,6 +383,12 @@ fn max_pool_2x(p: &ScorePatch) -> ScorePatch {
         height: h,
         values,
     }
+}
+
+/// The median absolute deviation of `v` from `m`.
+fn mad(v: &VecDeque<f64>, m: f64) -> f64 {
+    let d: VecDeque<f64> = v.iter().map(|x| (x - m).abs()).collect();
+    median(&d).unwrap_or(0.0)
 }
 
 fn median(v: &VecDeque<f64>) -> Option<f64> {
@@ -374,6 +437,7 @@ mod tests {
             field,
             grid,
             predicted,
+            Pose2::IDENTITY,
             hits,
             0.0,
         )
@@ -423,6 +487,7 @@ mod tests {
                 &field,
                 &grid,
                 predicted,
+                Pose2::IDENTITY,
                 &hits,
                 0.0,
             );
