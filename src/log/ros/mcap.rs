@@ -1,6 +1,7 @@
-//! ROS 2 MCAP files (chunks uncompressed, zstd or lz4), framed and decompressed by the `mcap`
-//! crate's sans-io `LinearReader`, which checks every record length against its limit and
-//! decompresses chunks incrementally.
+//! ROS 2 MCAP files (chunks uncompressed, zstd or lz4), read from a `Read + Seek` and framed
+//! and decompressed by the `mcap` crate's sans-io `LinearReader`, which checks every record
+//! length against its limit and decompresses chunks incrementally: memory is a read buffer and
+//! a record (or a chunk's decompression window), never the file.
 //!
 //! The three record bodies gridslam needs (Schema, Channel, Message) are decoded here with
 //! every length checked against the record: the crate's own record parser allocates a
@@ -13,6 +14,8 @@ use super::source::BagMessage;
 use super::wire::Encoding;
 use ::mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::HashMap;
+use std::fs::File;
+use std::io::{self, BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
 /// First bytes of an MCAP file.
@@ -73,89 +76,158 @@ struct Channel {
     encoding_name: String,
 }
 
+/// Read buffer of the file while reading the records.
+const BUFFER_BYTES: usize = 1 << 16;
+
+/// Read buffer while checking the chunks: record headers are small, and the data between
+/// them is skipped.
+const HEADER_BUFFER_BYTES: usize = 4096;
+
+/// A little-endian `u64` at `at` in `b`.
+fn u64_at(b: &[u8], at: usize) -> Option<u64> {
+    let s = b.get(at..at.checked_add(8)?)?;
+    let mut a = [0u8; 8];
+    a.copy_from_slice(s);
+    Some(u64::from_le_bytes(a))
+}
+
+/// Reads up to `buf.len()` bytes, fewer only at end of input; how many were read.
+fn read_up_to(r: &mut impl Read, buf: &mut [u8]) -> io::Result<usize> {
+    let mut filled = 0;
+    while filled < buf.len() {
+        match r.read(&mut buf[filled..]) {
+            Ok(0) => break,
+            Ok(n) => filled += n,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(filled)
+}
+
+/// Moves `r` to byte `pos`, keeping its buffer when it holds it.
+fn seek_to<R: Read + Seek>(r: &mut BufReader<R>, pos: u64) -> io::Result<()> {
+    let at = r.stream_position()?;
+    match i64::try_from(pos.wrapping_sub(at)) {
+        Ok(ahead) if pos >= at => r.seek_relative(ahead),
+        _ => r.seek(SeekFrom::Start(pos)).map(drop),
+    }
+}
+
 /// Checks that the records inside every uncompressed chunk end inside it (the crate's reader
-/// underflows a counter on one that does not, found by the fuzz harness). Records that run
-/// past the file are left to the crate, which reports them.
-fn check_uncompressed_chunks(bytes: &[u8]) -> Result<(), String> {
-    let u64_at = |b: &[u8], at: usize| -> Option<u64> {
-        let s = b.get(at..at.checked_add(8)?)?;
-        let mut a = [0u8; 8];
-        a.copy_from_slice(s);
-        Some(u64::from_le_bytes(a))
-    };
-    let mut pos = MAGIC.len();
-    while let (Some(&op), Some(len)) = (bytes.get(pos), u64_at(bytes, pos + 1)) {
+/// underflows a counter on one that does not, found by the fuzz harness), reading only record
+/// headers: the top-level records' opcodes and lengths, a chunk's header, and the headers of
+/// an uncompressed chunk's records. Records that run past the file are left to the crate,
+/// which reports them. `Ok(Err(detail))` is a corrupt file.
+fn check_uncompressed_chunks<R: Read + Seek>(
+    r: &mut BufReader<R>,
+    len: u64,
+) -> io::Result<Result<(), String>> {
+    let mut pos = MAGIC.len() as u64;
+    // opcode and length of a record, and (for a chunk) its header up to the records' length
+    let mut head = [0u8; 9 + 32];
+    loop {
+        seek_to(r, pos)?;
+        let got = read_up_to(r, &mut head[..9])?;
+        let (Some(&op), Some(body_len)) = (head.first(), u64_at(&head[..got], 1)) else {
+            return Ok(Ok(()));
+        };
         let start = pos + 9;
-        let Some(body) = usize::try_from(len)
-            .ok()
-            .and_then(|l| start.checked_add(l))
-            .and_then(|end| bytes.get(start..end))
-        else {
-            return Ok(());
+        let Some(end) = start.checked_add(body_len).filter(|&e| e <= len) else {
+            return Ok(Ok(()));
         };
         if op == OP_FOOTER {
-            return Ok(());
+            return Ok(Ok(()));
         }
         if op == OP_CHUNK {
-            let bad = |what: &str| format!("the chunk at byte {pos} {what}");
-            let mut b = Body {
-                data: body,
-                pos: 28,
+            let bad = |what: &str| Ok(Err(format!("the chunk at byte {pos} {what}")));
+            // start and end time, uncompressed size and CRC, then the compression's length
+            let fixed = read_up_to(r, &mut head[9..9 + 32])?;
+            let compression_len = head
+                .get(9 + 28..9 + 32)
+                .filter(|_| fixed == 32)
+                .map(|b| u64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]])));
+            let Some(compression_len) = compression_len.filter(|n| 32 + n + 8 <= body_len) else {
+                return bad("has a header longer than itself");
             };
-            let compression = b.u32().and_then(|n| b.bytes(n as usize));
-            let records = b.u64().and_then(|n| b.bytes(usize::try_from(n).ok()?));
-            let (Some(compression), Some(records)) = (compression, records) else {
-                return Err(bad("has a header longer than itself"));
+            let mut compression = vec![0u8; compression_len as usize];
+            r.read_exact(&mut compression)?;
+            let mut records_len = [0u8; 8];
+            r.read_exact(&mut records_len)?;
+            let records_len = u64::from_le_bytes(records_len);
+            let records_start = start + 32 + compression_len + 8;
+            let Some(records_end) = records_start.checked_add(records_len).filter(|&e| e <= end)
+            else {
+                return bad("has a header longer than itself");
             };
             if compression.is_empty() {
-                let mut at = 0usize;
-                while at < records.len() {
-                    let inner = u64_at(records, at + 1)
-                        .and_then(|l| usize::try_from(l).ok())
+                let mut at = records_start;
+                while at < records_end {
+                    seek_to(r, at)?;
+                    let mut inner = [0u8; 9];
+                    let got = read_up_to(r, &mut inner)?;
+                    let next = u64_at(&inner[..got], 1)
                         .and_then(|l| (at + 9).checked_add(l))
-                        .filter(|&end| end <= records.len());
-                    at = inner.ok_or_else(|| {
-                        bad(&format!(
-                            "holds a record at offset {at} that runs past the chunk"
-                        ))
-                    })?;
+                        .filter(|&e| e <= records_end);
+                    at = match next {
+                        Some(e) => e,
+                        None => {
+                            return bad(&format!(
+                                "holds a record at offset {} that runs past the chunk",
+                                at - records_start
+                            ))
+                        }
+                    };
                 }
             }
         }
-        pos = start + body.len();
+        pos = end;
     }
-    Ok(())
 }
 
 /// Calls `visit` with every message of the MCAP file at `path`, in file order.
-pub(crate) fn read(
+pub(crate) fn read<E: From<RosError>>(
     path: &Path,
     file: &str,
-    visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), RosError>,
-) -> Result<(), RosError> {
-    let bytes = std::fs::read(path).map_err(|source| RosError::Open {
+    visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), E>,
+) -> Result<(), E> {
+    let open = |source| RosError::Open {
         file: file.to_string(),
         source,
-    })?;
-    read_bytes(&bytes, file, visit)
+    };
+    let f = File::open(path).map_err(open)?;
+    let len = f.metadata().map_err(open)?.len();
+    read_from(f, len, file, visit)
 }
 
-/// As [`read`], from the file's bytes.
-pub(crate) fn read_bytes(
-    bytes: &[u8],
+/// As [`read`], from `input` of `len` bytes, named `file` in errors: one pass over the record
+/// headers, then one over the records, a buffer's worth and one record (or one chunk's
+/// decompression window) in memory at a time.
+pub(crate) fn read_from<R: Read + Seek, E: From<RosError>>(
+    input: R,
+    len: u64,
     file: &str,
-    visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), RosError>,
-) -> Result<(), RosError> {
+    visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), E>,
+) -> Result<(), E> {
     let corrupt = |detail: String| RosError::Corrupt {
         file: file.to_string(),
         format: "MCAP",
         detail,
     };
-    check_uncompressed_chunks(bytes).map_err(corrupt)?;
+    let io = |source| RosError::Open {
+        file: file.to_string(),
+        source,
+    };
+    let mut r = BufReader::with_capacity(HEADER_BUFFER_BYTES, input);
+    check_uncompressed_chunks(&mut r, len)
+        .map_err(io)?
+        .map_err(corrupt)?;
+    let mut r = BufReader::with_capacity(BUFFER_BYTES, r.into_inner());
+    r.seek(SeekFrom::Start(0)).map_err(io)?;
+    let limit = record_length_limit(usize::try_from(len).unwrap_or(usize::MAX));
     let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default().with_record_length_limit(record_length_limit(bytes.len())),
+        LinearReaderOptions::default().with_record_length_limit(limit),
     );
-    let mut rest = bytes;
     let mut schemas: HashMap<u16, String> = HashMap::new();
     let mut channels: HashMap<u16, Channel> = HashMap::new();
     let mut n = 0u64;
@@ -168,10 +240,9 @@ pub(crate) fn read_bytes(
         })?;
         let (opcode, data) = match event {
             LinearReadEvent::ReadRequest(need) => {
-                let len = need.min(rest.len());
-                reader.insert(len).copy_from_slice(&rest[..len]);
-                reader.notify_read(len);
-                rest = &rest[len..];
+                // A piece at a time: what a record announces is not allocated before it is read.
+                let got = read_up_to(&mut r, reader.insert(need.min(BUFFER_BYTES))).map_err(io)?;
+                reader.notify_read(got);
                 continue;
             }
             LinearReadEvent::Record { opcode, data } => (opcode, data),
@@ -221,7 +292,8 @@ pub(crate) fn read_bytes(
                         return Err(corrupt(format!(
                             "topic '{}' has message encoding '{}'; gridslam reads 'cdr' and 'ros1'",
                             c.topic, c.encoding_name
-                        )))
+                        ))
+                        .into())
                     }
                 };
                 visit(BagMessage {

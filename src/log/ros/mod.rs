@@ -16,6 +16,8 @@ mod info;
 mod mcap;
 mod mcap_writer;
 mod messages;
+#[cfg(test)]
+mod reader_tests;
 mod source;
 mod sqlite;
 mod tf;

@@ -133,11 +133,12 @@ fn bag_directory(dir: &Path, name: &str) -> Result<(BagFormat, Vec<PathBuf>), Ro
     Ok((format, files))
 }
 
-/// Calls `visit` with every message of the bag at `path` (a file or a ROS 2 bag directory).
-pub(crate) fn for_each_message(
+/// Calls `visit` with every message of the bag at `path` (a file or a ROS 2 bag directory), in
+/// file order; an error of `visit` ends the read and is returned.
+pub(crate) fn for_each_message<E: From<RosError>>(
     path: &Path,
-    visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), RosError>,
-) -> Result<BagFormat, RosError> {
+    visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), E>,
+) -> Result<BagFormat, E> {
     let name = path.display().to_string();
     let (format, files) = if path.is_dir() {
         bag_directory(path, &name)?

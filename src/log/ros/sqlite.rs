@@ -1,5 +1,6 @@
 //! ROS 2 SQLite bags: `.db3` files (tables `topics` and `messages`), read with `rusqlite`
-//! (SQLite bundled, no system library), read-only.
+//! (SQLite bundled, no system library), read-only, one row at a time (SQLite reads the pages
+//! it needs through its own page cache, so memory does not grow with the file).
 
 use super::error::RosError;
 use super::source::BagMessage;
@@ -13,11 +14,11 @@ pub const MAGIC: &[u8] = b"SQLite format 3\0";
 
 /// Calls `visit` with every message of the `.db3` file at `path`, in insertion order (the
 /// order recorded).
-pub(crate) fn read(
+pub(crate) fn read<E: From<RosError>>(
     path: &Path,
     file: &str,
-    visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), RosError>,
-) -> Result<(), RosError> {
+    visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), E>,
+) -> Result<(), E> {
     let sql = |source| RosError::Sqlite {
         file: file.to_string(),
         source,
@@ -37,7 +38,8 @@ pub(crate) fn read(
             file: file.to_string(),
             format: "SQLite bag",
             detail: format!("its header says {want} bytes but the file has {len}: it was cut off"),
-        });
+        }
+        .into());
     }
     let mut topics: HashMap<i64, (String, String, Encoding)> = HashMap::new();
     {
