@@ -86,13 +86,15 @@ pub enum LogError {
 
     /// A file read again for a later pass no longer holds the scans of the first read.
     #[error(
-        "'{file}' line {line}: the log changed while it was being mapped ({detail}); map a \
+        "'{file}' {unit} {line}: the log changed while it was being mapped ({detail}); map a \
          copy that nothing writes to"
     )]
     ChangedBetweenPasses {
         /// The file, as given.
         file: String,
-        /// The line of the re-read where it differs.
+        /// What `line` counts: `"line"` (CARMEN) or `"message"` (a bag's laser topic).
+        unit: &'static str,
+        /// The line (or message index on the laser topic) of the re-read where it differs.
         line: u64,
         /// Index of the first scan that differs.
         index: usize,

@@ -7,13 +7,18 @@
 //! later pass over a [`LogFile`] re-reads the file with the same options and checks every
 //! scan against its stamp, so a file that changed between passes is an error naming the
 //! file and line, never a different map.
+//!
+//! A CARMEN log is read once to find out; a bag beyond the budget is read twice before the
+//! first pass (once for its topics, odometry and transforms, keeping no scan; once to
+//! convert and count the scans with what the first read chose: [`BagScans`]), and each
+//! later pass converts them the same way again.
 
 use super::carmen::ReaderOptions;
 use super::error::LogError;
-use super::input::{open_log, read_log};
+use super::input::open_log;
 use super::max_range::{NoReturnCounter, NoReturnMarker};
 use super::record::{Record, Scan};
-use super::ros::{bag_format, BagOptions};
+use super::ros::{bag_format, load_bag, BagOptions, BagScans, LoadedBag, RosError};
 use super::stats::LogStats;
 use crate::geometry::Pose2;
 use std::path::{Path, PathBuf};
@@ -61,13 +66,120 @@ impl ScanStamp {
     }
 }
 
-/// A CARMEN log file read again for every pass, with the stamps of its first read.
+/// What a [`LogFile`] reads its scans with.
+#[derive(Debug, Clone)]
+enum Source {
+    /// A CARMEN log, with the reader options of its first read.
+    Carmen(ReaderOptions),
+    /// A bag, with what its first read chose.
+    Bag(BagScans),
+}
+
+/// A log file (CARMEN or bag) read again for every pass, with the stamps of its first read.
 #[derive(Debug, Clone)]
 pub struct LogFile {
     path: PathBuf,
-    opts: ReaderOptions,
+    source: Source,
     max_range_m: Option<f64>,
     stamps: Vec<ScanStamp>,
+}
+
+/// A pass under way: the scans of the re-read are checked against the stamps and handed to
+/// the visitor in chunks.
+struct Pass<'p, 'v, E> {
+    file: &'p LogFile,
+    unit: &'static str,
+    chunk: usize,
+    buf: Vec<Scan>,
+    first: usize,
+    next: usize,
+    visit: &'p mut ChunkVisitor<'v, E>,
+}
+
+impl<E: From<LogError>> Pass<'_, '_, E> {
+    fn changed(&self, index: usize, line: u64, detail: String) -> LogError {
+        LogError::ChangedBetweenPasses {
+            file: self.file.path.display().to_string(),
+            unit: self.unit,
+            line,
+            index,
+            detail,
+        }
+    }
+
+    /// Checks the next scan of the re-read against its stamp and passes it on.
+    fn take(&mut self, mut scan: Scan) -> Result<(), E> {
+        let next = self.next;
+        let now = ScanStamp::of(&scan);
+        let Some(before) = self.file.stamps.get(next) else {
+            return Err(self
+                .changed(
+                    next,
+                    scan.line,
+                    format!("it now holds more than the {} scans first read", next),
+                )
+                .into());
+        };
+        if !now.same_as(before) {
+            let unit = self.unit;
+            return Err(self
+                .changed(
+                    next,
+                    scan.line,
+                    format!(
+                        "scan {next} was at {unit} {} with time {} s and odometry {:?}, now it \
+                         is at {unit} {} with time {} s and odometry {:?}",
+                        before.line,
+                        before.timestamp_s,
+                        before.odometry,
+                        now.line,
+                        now.timestamp_s,
+                        now.odometry
+                    ),
+                )
+                .into());
+        }
+        if let Some(m) = self.file.max_range_m {
+            scan.geometry.max_range_m = m;
+        }
+        self.buf.push(scan);
+        self.next += 1;
+        if self.buf.len() >= self.chunk.max(1) {
+            (self.visit)(self.first, &self.buf)?;
+            self.first = self.next;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+
+    /// Ends the pass at `line` (the last line or message index read).
+    fn finish(mut self, line: u64) -> Result<(), E> {
+        let next = self.next;
+        if next < self.file.stamps.len() {
+            let detail = format!(
+                "it now ends after {next} of the {} scans first read",
+                self.file.stamps.len()
+            );
+            return Err(self.changed(next, line, detail).into());
+        }
+        if !self.buf.is_empty() {
+            (self.visit)(self.first, &self.buf)?;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+}
+
+/// An error of a bag pass: the bag's, or the visitor's.
+enum BagPassError<E> {
+    Read(RosError),
+    Visit(E),
+}
+
+impl<E> From<RosError> for BagPassError<E> {
+    fn from(e: RosError) -> Self {
+        BagPassError::Read(e)
+    }
 }
 
 impl LogFile {
@@ -89,74 +201,38 @@ impl LogFile {
         chunk: usize,
         visit: &mut ChunkVisitor<'_, E>,
     ) -> Result<(), E> {
-        let file = self.path.display().to_string();
-        let changed = |index: usize, line: u64, detail: String| LogError::ChangedBetweenPasses {
-            file: file.clone(),
-            line,
-            index,
-            detail,
+        let mut pass = Pass {
+            file: self,
+            unit: "line",
+            chunk,
+            buf: Vec::with_capacity(chunk.min(self.stamps.len())),
+            first: 0,
+            next: 0,
+            visit,
         };
-        let mut reader = open_log(&self.path, &self.opts)?;
-        let mut buf: Vec<Scan> = Vec::with_capacity(chunk.min(self.stamps.len()));
-        let mut first = 0;
-        let mut next = 0;
-        for record in reader.by_ref() {
-            let Record::Scan(mut scan) = record? else {
-                continue;
-            };
-            let now = ScanStamp::of(&scan);
-            let Some(before) = self.stamps.get(next) else {
-                return Err(changed(
-                    next,
-                    scan.line,
-                    format!("it now holds more than the {} scans first read", next),
-                )
-                .into());
-            };
-            if !now.same_as(before) {
-                return Err(changed(
-                    next,
-                    scan.line,
-                    format!(
-                        "scan {next} was at line {} with time {} s and odometry {:?}, now it is \
-                         at line {} with time {} s and odometry {:?}",
-                        before.line,
-                        before.timestamp_s,
-                        before.odometry,
-                        now.line,
-                        now.timestamp_s,
-                        now.odometry
-                    ),
-                )
-                .into());
+        match &self.source {
+            Source::Carmen(opts) => {
+                let mut reader = open_log(&self.path, opts)?;
+                for record in reader.by_ref() {
+                    let Record::Scan(scan) = record? else {
+                        continue;
+                    };
+                    pass.take(scan)?;
+                }
+                let line = reader.stats().lines;
+                pass.finish(line)
             }
-            if let Some(m) = self.max_range_m {
-                scan.geometry.max_range_m = m;
-            }
-            buf.push(scan);
-            next += 1;
-            if buf.len() >= chunk.max(1) {
-                visit(first, &buf)?;
-                first = next;
-                buf.clear();
+            Source::Bag(bag) => {
+                pass.unit = "message";
+                let read =
+                    bag.for_each_scan(&mut |scan| pass.take(scan).map_err(BagPassError::Visit));
+                match read {
+                    Ok(messages) => pass.finish(messages),
+                    Err(BagPassError::Visit(e)) => Err(e),
+                    Err(BagPassError::Read(e)) => Err(LogError::from(e).into()),
+                }
             }
         }
-        if next < self.stamps.len() {
-            let line = reader.stats().lines;
-            return Err(changed(
-                next,
-                line,
-                format!(
-                    "it now ends after {next} of the {} scans first read",
-                    self.stamps.len()
-                ),
-            )
-            .into());
-        }
-        if !buf.is_empty() {
-            visit(first, &buf)?;
-        }
-        Ok(())
     }
 }
 
@@ -195,8 +271,8 @@ pub struct LoadedScans {
 /// Reads the log at `path` (any format [`read_log`] reads) once. `max_range_m` overrides
 /// every scan's maximum range; without it the log's repeated largest reading, when there
 /// is one below the scans' own maximum, becomes it ([`super::detect_no_return_range`]).
-/// A CARMEN log whose ranges take more than `memory_bytes` is kept as a [`LogFile`]
-/// (bags are always held in memory).
+/// A log (CARMEN or bag) whose ranges take more than `memory_bytes` is kept as a
+/// [`LogFile`].
 pub fn load_scans(
     path: &Path,
     opts: &ReaderOptions,
@@ -205,10 +281,22 @@ pub fn load_scans(
     memory_bytes: u64,
 ) -> Result<LoadedScans, LogError> {
     if bag_format(path)?.is_some() {
-        let (scans, _, stats) = read_log(path, opts, bag)?;
         let mut counter = NoReturnCounter::default();
-        scans.iter().for_each(|s| counter.add(s));
-        return Ok(finish(ScanLog::Memory(scans), stats, counter, max_range_m));
+        let mut stamps = Vec::new();
+        let (loaded, stats) = load_bag(path, opts, bag, memory_bytes, &mut |s| {
+            counter.add(s);
+            stamps.push(ScanStamp::of(s));
+        })?;
+        let scans = match loaded {
+            LoadedBag::Memory(v) => ScanLog::Memory(v),
+            LoadedBag::File(b) => ScanLog::File(LogFile {
+                path: path.to_path_buf(),
+                source: Source::Bag(b),
+                max_range_m: None,
+                stamps,
+            }),
+        };
+        return Ok(finish(scans, stats, counter, max_range_m));
     }
     let mut reader = open_log(path, opts)?;
     let mut counter = NoReturnCounter::default();
@@ -240,7 +328,7 @@ pub fn load_scans(
         Some(v) => ScanLog::Memory(v),
         None => ScanLog::File(LogFile {
             path: path.to_path_buf(),
-            opts: opts.clone(),
+            source: Source::Carmen(opts.clone()),
             max_range_m: None,
             stamps,
         }),
@@ -468,5 +556,176 @@ mod tests {
         // Gone.
         std::fs::remove_file(&path).unwrap();
         assert!(matches!(read_again(&file, 16), Err(LogError::Open { .. })));
+    }
+
+    fn fixture(name: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data")
+            .join(name)
+    }
+
+    /// Scans compared as text: NaN ranges (readings below `range_min`) are equal there.
+    fn text(scans: &[Scan]) -> Vec<String> {
+        scans.iter().map(|s| format!("{s:?}")).collect()
+    }
+
+    /// `log_text(n)` as an MCAP bag, odometry on `/tf`.
+    fn mcap_of(dir: &Path, n: usize, name: &str) -> PathBuf {
+        let clf = dir.join(format!("{name}.clf"));
+        std::fs::write(&clf, log_text(n)).unwrap();
+        let ScanLog::Memory(scans) = load(&clf, u64::MAX).scans else {
+            panic!("a small log stays in memory");
+        };
+        let path = dir.join(format!("{name}.mcap"));
+        std::fs::write(&path, crate::log::ros::write_mcap(&scans).unwrap()).unwrap();
+        path
+    }
+
+    #[test]
+    fn a_bag_beyond_the_memory_budget_reads_again_as_the_one_held_in_memory() {
+        let dir = tempfile::tempdir().unwrap();
+        let bags = [
+            fixture("office_tf.bag"),
+            fixture("office_odom_lz4.bag"),
+            fixture("office_tf_mcap"),
+            fixture("office_tf_db3"),
+            mcap_of(dir.path(), 120, "log"),
+        ];
+        for path in &bags {
+            let bag = BagOptions {
+                // the lz4 bag has two laser topics and odometry on /odom only
+                scan_topic: path
+                    .to_string_lossy()
+                    .contains("lz4")
+                    .then(|| "/scan".to_string()),
+                odom_topic: path
+                    .to_string_lossy()
+                    .contains("lz4")
+                    .then(|| "/odom".to_string()),
+                ..BagOptions::default()
+            };
+            let opts = ReaderOptions::default();
+            let memory = load_scans(path, &opts, &bag, None, u64::MAX).unwrap();
+            let ScanLog::Memory(held) = &memory.scans else {
+                panic!("{}: a small bag stays in memory", path.display());
+            };
+            let streamed = load_scans(path, &opts, &bag, None, 0).unwrap();
+            let ScanLog::File(file) = &streamed.scans else {
+                panic!("{}: a bag beyond the budget is read again", path.display());
+            };
+            assert_eq!(memory.stats, streamed.stats, "{}", path.display());
+            assert_eq!(memory.marker, streamed.marker, "{}", path.display());
+            assert_eq!(file.stamps().len(), held.len());
+            for chunk in [1, 7, 1000] {
+                let again: Vec<Scan> = read_again(file, chunk)
+                    .unwrap()
+                    .into_iter()
+                    .enumerate()
+                    .map(|(k, (i, s))| {
+                        assert_eq!(i, k);
+                        s
+                    })
+                    .collect();
+                assert_eq!(
+                    text(&again),
+                    text(held),
+                    "{}, chunk {chunk}",
+                    path.display()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_bag_whose_bad_scans_are_skipped_reads_again_without_them_counted_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let clf = dir.path().join("log.clf");
+        std::fs::write(&clf, log_text(60)).unwrap();
+        let ScanLog::Memory(mut scans) = load(&clf, u64::MAX).scans else {
+            panic!("a small log stays in memory");
+        };
+        scans[10].geometry.max_range_m = 0.0;
+        scans[20].geometry.angle_increment_rad = 0.0;
+        let path = dir.path().join("bad.mcap");
+        std::fs::write(&path, crate::log::ros::write_mcap(&scans).unwrap()).unwrap();
+        let bag = BagOptions::default();
+        let strict = ReaderOptions::default();
+        for budget in [u64::MAX, 0] {
+            let err = load_scans(&path, &strict, &bag, None, budget).unwrap_err();
+            assert!(err.to_string().contains("message 11: range_max"), "{err}");
+        }
+        let skip = ReaderOptions {
+            skip_bad_lines: true,
+            ..ReaderOptions::default()
+        };
+        let memory = load_scans(&path, &skip, &bag, None, u64::MAX).unwrap();
+        let ScanLog::Memory(held) = &memory.scans else {
+            panic!("a small bag stays in memory");
+        };
+        let streamed = load_scans(&path, &skip, &bag, None, 0).unwrap();
+        let ScanLog::File(file) = &streamed.scans else {
+            panic!("a budget of 0 always reads again");
+        };
+        assert_eq!(held.len(), 58);
+        assert_eq!(memory.stats.bad_lines, 2);
+        assert_eq!(memory.stats, streamed.stats);
+        let again: Vec<Scan> = read_again(file, 16)
+            .unwrap()
+            .into_iter()
+            .map(|(_, s)| s)
+            .collect();
+        assert_eq!(text(&again), text(held));
+        assert_eq!(again[10].line, 12, "message 11 is skipped");
+    }
+
+    #[test]
+    fn a_bag_that_changed_between_passes_is_an_error_naming_file_and_message() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = mcap_of(dir.path(), 60, "log");
+        let opts = ReaderOptions::default();
+        let bag = BagOptions::default();
+        let ScanLog::File(file) = load_scans(&path, &opts, &bag, None, 0).unwrap().scans else {
+            panic!("a budget of 0 always reads again");
+        };
+        assert_eq!(read_again(&file, 16).unwrap().len(), 60);
+        // The same bag with scan 31 stamped a quarter second later (a bag's odometry is the
+        // first read's, interpolated at each scan's stamp: the stamps are what is checked).
+        let clf = dir.path().join("edited.clf");
+        let edited = log_text(60).replacen(" 30.5 h 30.5", " 30.75 h 30.5", 1);
+        assert_ne!(edited, log_text(60));
+        std::fs::write(&clf, edited).unwrap();
+        let ScanLog::Memory(scans) = load(&clf, u64::MAX).scans else {
+            panic!("a small log stays in memory");
+        };
+        std::fs::write(&path, crate::log::ros::write_mcap(&scans).unwrap()).unwrap();
+        // The first read's odometry has no sample within 0.5 s of 30.75 s, so the re-read
+        // skips that scan: scan 30 is now message 32.
+        let err = read_again(&file, 16).unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            matches!(
+                err,
+                LogError::ChangedBetweenPasses {
+                    line: 32,
+                    index: 30,
+                    ..
+                }
+            ),
+            "{msg}"
+        );
+        assert!(
+            msg.contains(&format!("'{}' message 32", path.display()))
+                && msg.contains("scan 30 was at message 31 with time 30.5 s"),
+            "{msg}"
+        );
+        assert!(msg.contains("changed while it was being mapped"), "{msg}");
+        // Cut short: fewer scans, or no bag at all any more.
+        let short = mcap_of(dir.path(), 40, "short");
+        std::fs::rename(&short, &path).unwrap();
+        let msg = read_again(&file, 16).unwrap_err().to_string();
+        assert!(msg.contains("ends after 40 of the 60 scans"), "{msg}");
+        std::fs::write(&path, b"not a bag any more").unwrap();
+        let msg = read_again(&file, 16).unwrap_err().to_string();
+        assert!(msg.contains(&path.display().to_string()), "{msg}");
     }
 }

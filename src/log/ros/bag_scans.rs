@@ -16,7 +16,7 @@
 //! - A scan without odometry samples around its stamp at most `max_odometry_gap_s` apart is
 //!   skipped and counted (`scans_without_odometry`), never extrapolated.
 
-use super::contents::{collect, BagContents, ScanMessage};
+use super::contents::{collect, for_each_scan_message, BagContents, ScanMessage};
 use super::error::RosError;
 use super::messages::MessageKind;
 use super::source::BagFormat;
@@ -26,7 +26,7 @@ use crate::log::odometry::OdometrySeries;
 use crate::log::record::{LaserGeometry, Scan, ScanSource};
 use crate::log::stats::{LogStats, PrevScan};
 use crate::log::ReaderOptions;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The host name of scans from bags (CARMEN lines need one).
 pub const BAG_HOST: &str = "ros";
@@ -241,58 +241,80 @@ fn scan_topic(c: &BagContents, opts: &BagOptions, file: &str) -> Result<String, 
     }
 }
 
-/// Reads the scans of the bag at `path` (a file or a ROS 2 bag directory), with odometry and
-/// mounting, and what was seen. `opts.max_beams` and `opts.skip_bad_lines` apply to messages.
-pub fn read_bag(
-    path: &Path,
-    opts: &ReaderOptions,
-    bag: &BagOptions,
-) -> Result<(Vec<Scan>, LogStats), RosError> {
-    let file = path.display().to_string();
-    let mut stats = LogStats {
-        file: file.clone(),
-        ..LogStats::default()
-    };
-    let contents = collect(
-        path,
-        bag.scan_topic.as_deref(),
-        opts.max_beams,
-        opts.skip_bad_lines,
-        &mut stats,
-    )?;
-    let topic = scan_topic(&contents, bag, &file)?;
-    let (odometry, odometry_name) = odometry_source(&contents, bag, &file)?;
-    let messages: Vec<&ScanMessage> = contents.scans.get(&topic).into_iter().flatten().collect();
-    let laser_frame = messages
-        .first()
-        .map(|m| frame_name(&m.msg.header.frame_id).to_string())
-        .unwrap_or_default();
-    let base = frame_name(&bag.base_frame);
-    let laser_pose =
-        match bag.laser_pose {
+/// How one topic's LaserScans become scans, chosen by a first read of the bag: the topic,
+/// the odometry series and the laser's mounting, and the options that decide which scans are
+/// skipped. The same conversion serves the first read and every later one, so each gives the
+/// same scans.
+#[derive(Debug, Clone)]
+struct ScanConversion {
+    file: String,
+    topic: String,
+    odometry: OdometrySeries,
+    laser_pose: Pose2,
+    max_odometry_gap_s: f64,
+    skip_bad: bool,
+    max_odometry_jump_m: f64,
+}
+
+/// What a conversion pass counts.
+struct Tally {
+    stats: LogStats,
+    bag: BagStats,
+    prev: Option<PrevScan>,
+    scans: u64,
+}
+
+impl ScanConversion {
+    /// The conversion the first read `contents` calls for, with the [`BagStats`] it starts.
+    fn choose(
+        contents: &BagContents,
+        file: &str,
+        opts: &ReaderOptions,
+        bag: &BagOptions,
+    ) -> Result<(ScanConversion, BagStats), RosError> {
+        let topic = scan_topic(contents, bag, file)?;
+        let (odometry, odometry_name) = odometry_source(contents, bag, file)?;
+        let first_frame = contents.scan_frames.get(&topic).map(|(first, _)| first);
+        let laser_frame = first_frame
+            .map(|f| frame_name(f).to_string())
+            .unwrap_or_default();
+        let base = frame_name(&bag.base_frame);
+        let laser_pose = match bag.laser_pose {
             Some(p) => p,
-            None if laser_frame == base || messages.is_empty() => Pose2::IDENTITY,
+            None if laser_frame == base || first_frame.is_none() => Pose2::IDENTITY,
             None => contents.tf.static_pose(base, &laser_frame).ok_or_else(|| {
                 RosError::NoLaserMount {
-                    file: file.clone(),
+                    file: file.to_string(),
                     base: base.to_string(),
                     laser: laser_frame.clone(),
                     found: contents.tf.edges_text(),
                 }
             })?,
         };
-    let mut bag_stats = BagStats {
-        format: contents.format,
-        scan_topic: topic.clone(),
-        odometry: odometry_name,
-        laser_frame,
-        laser_pose,
-        scans_without_odometry: 0,
-        readings_below_range_min: 0,
-    };
-    let mut scans = Vec::with_capacity(messages.len());
-    let mut prev: Option<PrevScan> = None;
-    for m in messages {
+        let bag_stats = BagStats {
+            format: contents.format,
+            scan_topic: topic.clone(),
+            odometry: odometry_name,
+            laser_frame,
+            laser_pose,
+            scans_without_odometry: 0,
+            readings_below_range_min: 0,
+        };
+        let conversion = ScanConversion {
+            file: file.to_string(),
+            topic,
+            odometry,
+            laser_pose,
+            max_odometry_gap_s: bag.max_odometry_gap_s,
+            skip_bad: opts.skip_bad_lines,
+            max_odometry_jump_m: opts.max_odometry_jump_m,
+        };
+        Ok((conversion, bag_stats))
+    }
+
+    /// The scan of message `m`, or `None` when it is skipped (counted in `tally`).
+    fn scan(&self, m: &ScanMessage, tally: &mut Tally) -> Result<Option<Scan>, RosError> {
+        let (file, topic) = (&self.file, &self.topic);
         let geometry = match geometry(m) {
             Ok(g) => g,
             Err(problem) => {
@@ -302,22 +324,22 @@ pub fn read_bag(
                     index: m.index,
                     problem,
                 };
-                if opts.skip_bad_lines {
-                    stats.bad_lines += 1;
-                    stats.warn(format!("skipped: {err}"));
-                    continue;
+                if self.skip_bad {
+                    tally.stats.bad_lines += 1;
+                    tally.stats.warn(format!("skipped: {err}"));
+                    return Ok(None);
                 }
                 return Err(err);
             }
         };
         let stamp_s = m.msg.header.stamp_s();
-        let Some(pose) = odometry.at(stamp_s, bag.max_odometry_gap_s) else {
-            bag_stats.scans_without_odometry += 1;
-            stats.warn(format!(
+        let Some(pose) = self.odometry.at(stamp_s, self.max_odometry_gap_s) else {
+            tally.bag.scans_without_odometry += 1;
+            tally.stats.warn(format!(
                 "'{file}' topic {topic} message {}: no odometry within {} s of its stamp {stamp_s}; skipped",
-                m.index, bag.max_odometry_gap_s
+                m.index, self.max_odometry_gap_s
             ));
-            continue;
+            return Ok(None);
         };
         let range_min = widen(m.msg.range_min);
         let ranges = m
@@ -327,7 +349,7 @@ pub fn read_bag(
             .map(|&r| {
                 let r = widen(r);
                 if r < range_min {
-                    bag_stats.readings_below_range_min += 1;
+                    tally.bag.readings_below_range_min += 1;
                     f64::NAN
                 } else {
                     r
@@ -337,7 +359,7 @@ pub fn read_bag(
         let scan = Scan {
             ranges,
             geometry,
-            laser_offset: laser_pose,
+            laser_offset: self.laser_pose,
             odometry: pose,
             timestamp_s: stamp_s,
             logger_timestamp_s: m.log_time_ns as f64 * 1e-9,
@@ -345,16 +367,165 @@ pub fn read_bag(
             source: ScanSource::LaserScan,
             line: m.index,
         };
-        prev = Some(stats.note_scan(&scan, prev, opts.max_odometry_jump_m, &file, "message"));
-        scans.push(scan);
+        let prev = tally.prev;
+        tally.prev =
+            Some(
+                tally
+                    .stats
+                    .note_scan(&scan, prev, self.max_odometry_jump_m, file, "message"),
+            );
+        tally.scans += 1;
+        Ok(Some(scan))
     }
-    if scans.is_empty() {
-        return Err(RosError::NoScans {
-            file,
-            topic,
-            without_odometry: bag_stats.scans_without_odometry,
-        });
+
+    /// The stats of a pass that gave `tally`; no scan at all is [`RosError::NoScans`].
+    fn finish(&self, tally: Tally) -> Result<LogStats, RosError> {
+        if tally.scans == 0 {
+            return Err(RosError::NoScans {
+                file: self.file.clone(),
+                topic: self.topic.clone(),
+                without_odometry: tally.bag.scans_without_odometry,
+            });
+        }
+        let mut stats = tally.stats;
+        stats.bag = Some(tally.bag);
+        Ok(stats)
     }
-    stats.bag = Some(bag_stats);
-    Ok((scans, stats))
+}
+
+/// A bag whose scans are read again for each pass, with what its first read chose (topic,
+/// odometry, mounting): each pass gives the scans of that read, in the same order.
+#[derive(Debug, Clone)]
+pub struct BagScans {
+    path: PathBuf,
+    max_beams: usize,
+    conversion: ScanConversion,
+    bag_stats: BagStats,
+}
+
+impl BagScans {
+    /// The bag.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The LaserScan topic read.
+    pub fn scan_topic(&self) -> &str {
+        &self.conversion.topic
+    }
+
+    /// Reads the bag again and calls `visit` with each scan, in bag order, skipping the
+    /// messages the first read skipped; returns how many messages the topic holds.
+    pub fn for_each_scan<E: From<RosError>>(
+        &self,
+        visit: &mut dyn FnMut(Scan) -> Result<(), E>,
+    ) -> Result<u64, E> {
+        // The first read counted and warned; a later one only converts.
+        let mut scratch = Tally {
+            stats: LogStats::default(),
+            bag: self.bag_stats.clone(),
+            prev: None,
+            scans: 0,
+        };
+        self.each_scan(&mut scratch, visit)
+    }
+
+    fn each_scan<E: From<RosError>>(
+        &self,
+        tally: &mut Tally,
+        visit: &mut dyn FnMut(Scan) -> Result<(), E>,
+    ) -> Result<u64, E> {
+        let c = &self.conversion;
+        for_each_scan_message(
+            &self.path,
+            &c.topic,
+            self.max_beams,
+            c.skip_bad,
+            &mut |m: ScanMessage| match c.scan(&m, tally)? {
+                Some(scan) => visit(scan),
+                None => Ok(()),
+            },
+        )
+    }
+}
+
+/// A bag's scans after its first read: in memory, or to be read again for each pass.
+#[derive(Debug)]
+pub enum LoadedBag {
+    /// Every scan, ranges included.
+    Memory(Vec<Scan>),
+    /// The scans took more than the budget: read again for each pass.
+    File(BagScans),
+}
+
+/// Reads the scans of the bag at `path` (a file or a ROS 2 bag directory), with odometry and
+/// mounting, and what was seen. `opts.max_beams` and `opts.skip_bad_lines` apply to messages.
+pub fn read_bag(
+    path: &Path,
+    opts: &ReaderOptions,
+    bag: &BagOptions,
+) -> Result<(Vec<Scan>, LogStats), RosError> {
+    match load_bag(path, opts, bag, u64::MAX, &mut |_| {})? {
+        (LoadedBag::Memory(scans), stats) => Ok((scans, stats)),
+        (LoadedBag::File(_), _) => unreachable!("no budget is exceeded"),
+    }
+}
+
+/// As [`read_bag`], but scans that would take more than `memory_bytes` are not kept: the bag
+/// is then read a second time to convert and count them, and comes back as [`BagScans`] to
+/// be read again for each later pass. Either way `seen` gets each scan once, in order, and
+/// the stats are the same.
+pub fn load_bag(
+    path: &Path,
+    opts: &ReaderOptions,
+    bag: &BagOptions,
+    memory_bytes: u64,
+    seen: &mut dyn FnMut(&Scan),
+) -> Result<(LoadedBag, LogStats), RosError> {
+    let file = path.display().to_string();
+    let mut stats = LogStats {
+        file: file.clone(),
+        ..LogStats::default()
+    };
+    let mut contents = collect(
+        path,
+        bag.scan_topic.as_deref(),
+        opts.max_beams,
+        opts.skip_bad_lines,
+        memory_bytes,
+        &mut stats,
+    )?;
+    let (conversion, bag_stats) = ScanConversion::choose(&contents, &file, opts, bag)?;
+    let mut tally = Tally {
+        stats,
+        bag: bag_stats.clone(),
+        prev: None,
+        scans: 0,
+    };
+    if contents.scans_dropped {
+        drop(contents);
+        let source = BagScans {
+            path: path.to_path_buf(),
+            max_beams: opts.max_beams,
+            conversion,
+            bag_stats,
+        };
+        source.each_scan(&mut tally, &mut |scan| -> Result<(), RosError> {
+            seen(&scan);
+            Ok(())
+        })?;
+        let stats = source.conversion.finish(tally)?;
+        return Ok((LoadedBag::File(source), stats));
+    }
+    let messages = contents.scans.remove(&conversion.topic).unwrap_or_default();
+    drop(contents);
+    let mut scans = Vec::with_capacity(messages.len());
+    for m in &messages {
+        if let Some(scan) = conversion.scan(m, &mut tally)? {
+            seen(&scan);
+            scans.push(scan);
+        }
+    }
+    let stats = conversion.finish(tally)?;
+    Ok((LoadedBag::Memory(scans), stats))
 }

@@ -29,11 +29,12 @@ pub struct BagInfo {
 /// an error (as when mapping), unless `skip_bad`.
 pub fn bag_info(path: &Path, max_beams: usize, skip_bad: bool) -> Result<BagInfo, RosError> {
     let mut stats = LogStats::default();
-    let c = collect(path, None, max_beams, skip_bad, &mut stats)?;
+    // The scans themselves are not needed: their frames are kept either way.
+    let c = collect(path, None, max_beams, skip_bad, 0, &mut stats)?;
     let mut frames = BTreeSet::new();
-    for (topic, scans) in &c.scans {
-        for s in scans {
-            frames.insert(format!("{topic}: {}", frame_name(&s.msg.header.frame_id)));
+    for (topic, (_, all)) in &c.scan_frames {
+        for f in all {
+            frames.insert(format!("{topic}: {}", frame_name(f)));
         }
     }
     for (topic, o) in &c.odometry {

@@ -23,7 +23,7 @@ mod sqlite;
 mod tf;
 mod wire;
 
-pub use bag_scans::{read_bag, BagOptions, BagStats, BAG_HOST};
+pub use bag_scans::{load_bag, read_bag, BagOptions, BagScans, BagStats, LoadedBag, BAG_HOST};
 pub use contents::TopicSummary;
 pub use error::RosError;
 pub use info::{bag_info, BagInfo};
