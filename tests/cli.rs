@@ -612,6 +612,85 @@ fn convert_moves_a_log_to_mcap_and_back_and_info_lists_the_bag() {
 }
 
 #[test]
+fn bags_read_again_from_the_file_map_as_the_ones_held_in_memory() {
+    // One bag of each format (ROS 1 bz2 chunks, an MCAP and an SQLite bag directory), mapped
+    // with its scans held in memory and read again for every pass.
+    let tmp = tempfile::tempdir().unwrap();
+    for bag in ["office_tf.bag", "office_tf_mcap", "office_tf_db3"] {
+        let run = |name: &str, extra: &[&str]| {
+            let out = tmp.path().join(format!("{bag}-{name}"));
+            map_into(
+                &out,
+                &[&["-q", "--seed", "1", "--particles", "3"][..], extra].concat(),
+                &test_data(bag),
+            );
+            out
+        };
+        let memory = run("memory", &[]);
+        let streamed = run("streamed", &["--scan-memory", "0"]);
+        let stats = |dir: &Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(dir.join("stats.json")).unwrap()).unwrap()
+        };
+        assert_eq!(stats(&memory)["scans_in_memory"], true, "{bag}");
+        assert_eq!(stats(&streamed)["scans_in_memory"], false, "{bag}");
+        assert_eq!(
+            stats(&memory)["log_stats"],
+            stats(&streamed)["log_stats"],
+            "{bag}"
+        );
+        assert_eq!(stats(&memory)["check"], stats(&streamed)["check"], "{bag}");
+        let files = ["map.pgm", "map.yaml", "trajectory.tum"];
+        assert_same_files(&memory, &streamed, &files, bag);
+    }
+}
+
+#[test]
+fn convert_of_a_log_read_again_from_the_file_writes_the_same_bytes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let convert = |input: &Path, out: &str, extra: &[&str]| {
+        let path = tmp.path().join(out);
+        gridslam()
+            .arg("convert")
+            .arg(input)
+            .arg("-o")
+            .arg(&path)
+            .args(extra)
+            .assert()
+            .success()
+            .stdout(predicate::str::contains("wrote 300 scans"));
+        std::fs::read(&path).unwrap()
+    };
+    let log = test_data("office_short.clf");
+    let held = convert(&log, "held.mcap", &[]);
+    let streamed = convert(&log, "streamed.mcap", &["--scan-memory", "0"]);
+    assert!(held == streamed, "CARMEN -> MCAP differs when read again");
+    let mcap = tmp.path().join("held.mcap");
+    let back_held = convert(&mcap, "held.clf", &[]);
+    let back_streamed = convert(&mcap, "streamed.clf", &["--scan-memory", "0"]);
+    assert!(
+        back_held == back_streamed,
+        "MCAP -> CARMEN differs when read again"
+    );
+    // A log that does not read leaves no output behind.
+    let text = std::fs::read_to_string(&log).unwrap();
+    let mut lines: Vec<&str> = text.lines().collect();
+    let bad = lines.len() / 2;
+    lines[bad] = "FLASER 3 x";
+    let broken = tmp.path().join("broken.clf");
+    std::fs::write(&broken, lines.join("\n")).unwrap();
+    let out = tmp.path().join("broken.mcap");
+    gridslam()
+        .arg("convert")
+        .arg(&broken)
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("broken.clf"));
+    assert!(!out.exists());
+}
+
+#[test]
 fn bag_flags_with_bad_values_are_errors_naming_the_flag() {
     for (flag, value, says) in [
         ("--laser-pose", "1,2", "--laser-pose is '1,2'"),

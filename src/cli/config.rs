@@ -156,8 +156,8 @@ pub struct FilterFlags {
     #[arg(long, value_name = "MIB")]
     pub max_map_memory: Option<f64>,
     /// A log whose scans take more than this is not held in memory: the refinement, the
-    /// render and the check read it again from the file (CARMEN logs; same result), MiB
-    /// (default 256; 0: always read again).
+    /// render and the check read it again from the file (CARMEN logs and bags; same result),
+    /// MiB (default 256; 0: always read again).
     #[arg(long, value_name = "MIB")]
     pub scan_memory: Option<f64>,
     #[command(flatten)]

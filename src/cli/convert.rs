@@ -4,10 +4,11 @@ use super::input::InputFlags;
 use super::say;
 use anyhow::{Context, Result};
 use clap::Args;
-use gridslam::export::write_atomically;
-use gridslam::export::write_bytes_atomically;
-use gridslam::log::ros::write_mcap;
-use gridslam::log::CarmenWriter;
+use gridslam::export::{write_atomically, write_seekable_atomically};
+use gridslam::filter::MapperConfig;
+use gridslam::log::ros::McapWriter;
+use gridslam::log::{CarmenWriter, LogError, Scan, Scans};
+use std::io;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
@@ -21,8 +22,49 @@ pub struct ConvertArgs {
     /// Replace the output file if it exists.
     #[arg(long)]
     pub force: bool,
+    /// A log whose scans take more than this is not held in memory but read again from the
+    /// file as the output is written (same output), MiB (default 256, as for `map`; 0: always
+    /// read again).
+    #[arg(long, value_name = "MIB")]
+    pub scan_memory: Option<f64>,
     #[command(flatten)]
     pub input: InputFlags,
+}
+
+/// Why a conversion stopped: reading the log, or writing the output.
+enum ConvertError {
+    Log(LogError),
+    Write(io::Error),
+}
+
+impl From<LogError> for ConvertError {
+    fn from(e: LogError) -> Self {
+        ConvertError::Log(e)
+    }
+}
+
+/// Calls `write` with every scan of `scans`, in log order (one pass: a log beyond the scan
+/// memory is read again from its file as it goes). An error reading the log is kept in
+/// `log_error` and ends the write.
+fn each_scan(
+    scans: Scans<'_>,
+    log_error: &mut Option<LogError>,
+    write: &mut dyn FnMut(&Scan) -> io::Result<()>,
+) -> io::Result<()> {
+    let pass = scans.for_each_chunk(&mut |_, chunk: &[Scan]| -> Result<(), ConvertError> {
+        chunk
+            .iter()
+            .try_for_each(|s| write(s))
+            .map_err(ConvertError::Write)
+    });
+    match pass {
+        Ok(()) => Ok(()),
+        Err(ConvertError::Write(e)) => Err(e),
+        Err(ConvertError::Log(e)) => {
+            *log_error = Some(e);
+            Err(io::Error::other("reading the log failed"))
+        }
+    }
 }
 
 pub fn run(args: &ConvertArgs) -> Result<()> {
@@ -32,23 +74,51 @@ pub fn run(args: &ConvertArgs) -> Result<()> {
         "'{}' exists; use --force to replace it",
         out.display()
     );
-    let loaded = args.input.load(&args.log)?;
+    // Held in memory up to the budget, else read again from the file as the output is
+    // written: a log larger than memory converts too.
+    let mut budget = MapperConfig::default();
+    if let Some(mib) = args.scan_memory {
+        anyhow::ensure!(
+            mib.is_finite() && (0.0..=1.0e7).contains(&mib),
+            "--scan-memory is {mib}, must lie in [0, 10000000] MiB"
+        );
+        budget.scan_memory_mib = mib;
+    }
+    let loaded = args
+        .input
+        .load_within(&args.log, budget.scan_memory_bytes())?;
+    let scans = Scans::from(&loaded.scans);
     let to_mcap = out
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
-    if to_mcap {
-        let bytes = write_mcap(&loaded.scans).context("converting to MCAP")?;
-        write_bytes_atomically(out, &bytes)?;
+    let mut log_error = None;
+    let written = if to_mcap {
+        write_seekable_atomically(out, |w| {
+            let mut mcap = McapWriter::new(w)?;
+            each_scan(scans, &mut log_error, &mut |s| mcap.write_scan(s))?;
+            mcap.finish().map(drop)
+        })
     } else {
         write_atomically(out, |w| {
             let mut writer = CarmenWriter::new(w);
             writer.write_header()?;
-            for scan in &loaded.scans {
-                writer.write_scan(scan)?;
-            }
+            each_scan(scans, &mut log_error, &mut |s| writer.write_scan(s))?;
             writer.flush()
-        })?;
+        })
+    };
+    if let Some(e) = log_error {
+        return Err(anyhow::Error::new(e).context(format!(
+            "reading log '{}' (nothing was written to '{}')",
+            args.log.display(),
+            out.display()
+        )));
     }
+    written.with_context(|| {
+        format!(
+            "converting to {}",
+            if to_mcap { "MCAP" } else { "a CARMEN log" }
+        )
+    })?;
     say(format!(
         "wrote {} scans from '{}' to '{}' ({})",
         loaded.scans.len(),

@@ -31,6 +31,16 @@ pub fn write_atomically(
     path: &Path,
     f: impl FnOnce(&mut dyn Write) -> io::Result<()>,
 ) -> Result<(), ExportError> {
+    write_seekable_atomically(path, |w| f(w))
+}
+
+/// As [`write_atomically`], for writers that seek back over what they wrote (the MCAP
+/// writer fills in each chunk's header after its messages): `f` gets the buffered temporary
+/// file itself.
+pub fn write_seekable_atomically(
+    path: &Path,
+    f: impl FnOnce(&mut BufWriter<&mut fs::File>) -> io::Result<()>,
+) -> Result<(), ExportError> {
     let file_name = path
         .file_name()
         .ok_or_else(|| ExportError::invalid(path, "path", "it does not end in a file name"))?;

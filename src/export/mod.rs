@@ -7,7 +7,7 @@ pub mod map_server;
 pub mod preview;
 pub mod trajectory;
 
-pub use atomic::{write_atomically, write_bytes_atomically};
+pub use atomic::{write_atomically, write_bytes_atomically, write_seekable_atomically};
 pub use error::ExportError;
 pub use map_image::{CellState, OccupancyImage};
 pub use map_server::{load_map, save_map, MapMode, MapYaml};
