@@ -8,9 +8,13 @@
 #   HOURS=2 benches/large_log_memory.sh            # 7 laps, ~283,000 scans, 2.4 GB of ranges
 #   ROUTE=my_route.txt benches/large_log_memory.sh # another route (README: 436 m, 7.3 min)
 #   BASE=/path/to/older/gridslam benches/large_log_memory.sh   # also measure that binary
+#   FORMATS=bag benches/large_log_memory.sh        # only the bag runs (default: "carmen bag")
 #
 # It prints the scans, the log's size, and the wall time and peak RSS (GNU time's
 # "Maximum resident set size") of each run; the outputs of the runs are compared with cmp.
+# The bag runs convert the log to a ROS 2 MCAP bag with `gridslam convert` (itself streamed:
+# the log is beyond the default --scan-memory), then map the bag streamed and in memory and
+# compare the outputs with each other and with the CARMEN log's.
 set -euo pipefail
 
 HOURS=${HOURS:-2}
@@ -19,6 +23,7 @@ DIR=${DIR:-/tmp/gridslam-large-log}
 BIN=${BIN:-target/release/gridslam}
 BASE=${BASE:-}
 PARTICLES=${PARTICLES:-30}
+FORMATS=${FORMATS:-carmen bag}
 
 mkdir -p "$DIR"
 if [ ! -s "$DIR/sim/log.clf.gz" ]; then
@@ -39,22 +44,51 @@ fi
 scans=$(zcat "$DIR/sim/log.clf.gz" | grep -c '^FLASER')
 echo "log: $DIR/sim/log.clf.gz, $scans scans, $(du -h "$DIR/sim/log.clf.gz" | cut -f1) gzip"
 
-run() { # name binary extra-flags...
-    local name=$1 bin=$2
-    shift 2
-    /usr/bin/time -v "$bin" map "$DIR/sim/log.clf.gz" -o "$DIR/out-$name" --force -q \
-        --particles "$PARTICLES" --seed 1 "$@" 2> "$DIR/time-$name.txt"
+timed() { # name command... ; GNU time's report in $DIR/time-name.txt
+    local name=$1
+    shift
+    /usr/bin/time -v "$@" 2> "$DIR/time-$name.txt"
     echo "$name: wall $(grep 'Elapsed (wall' "$DIR/time-$name.txt" | awk '{print $NF}')," \
         "peak RSS $(grep 'Maximum resident' "$DIR/time-$name.txt" | awk '{printf "%.0f MB", $NF / 1024}')"
 }
 
+run() { # name binary log extra-flags...
+    local name=$1 bin=$2 log=$3
+    shift 3
+    timed "$name" "$bin" map "$log" -o "$DIR/out-$name" --force -q \
+        --particles "$PARTICLES" --seed 1 "$@"
+}
+
+same() { # name other: cmp of the outputs
+    for f in trajectory.tum map.pgm; do
+        cmp "$DIR/out-$1/$f" "$DIR/out-$2/$f" && echo "$f: $1 = $2"
+    done
+}
+
 # Read again for each later stage (the default beyond 256 MiB of scans; forced here so a
 # shorter log shows it too), and held in memory as before.
-run streamed "$BIN" --scan-memory 0
-run memory "$BIN" --scan-memory 1000000
-[ -n "$BASE" ] && run base "$BASE"
-for other in memory ${BASE:+base}; do
-    for f in trajectory.tum map.pgm; do
-        cmp "$DIR/out-streamed/$f" "$DIR/out-$other/$f" && echo "$f: streamed = $other"
+case " $FORMATS " in *" carmen "*)
+    run streamed "$BIN" "$DIR/sim/log.clf.gz" --scan-memory 0
+    run memory "$BIN" "$DIR/sim/log.clf.gz" --scan-memory 1000000
+    if [ -n "$BASE" ]; then
+        run base "$BASE" "$DIR/sim/log.clf.gz"
+    fi
+    for other in memory ${BASE:+base}; do
+        same streamed "$other"
     done
-done
+    ;;
+esac
+
+case " $FORMATS " in *" bag "*)
+    if [ ! -s "$DIR/sim/log.mcap" ]; then
+        timed convert "$BIN" convert "$DIR/sim/log.clf.gz" -o "$DIR/sim/log.mcap" --force
+    fi
+    echo "bag: $DIR/sim/log.mcap, $(du -h "$DIR/sim/log.mcap" | cut -f1)"
+    run bag-streamed "$BIN" "$DIR/sim/log.mcap" --scan-memory 0
+    run bag-memory "$BIN" "$DIR/sim/log.mcap" --scan-memory 1000000
+    same bag-streamed bag-memory
+    if [ -d "$DIR/out-streamed" ]; then
+        same bag-streamed streamed
+    fi
+    ;;
+esac
