@@ -33,13 +33,13 @@ pub struct ConvertArgs {
 
 /// Why a conversion stopped: reading the log, or writing the output.
 enum ConvertError {
-    Log(LogError),
+    Log(Box<LogError>),
     Write(io::Error),
 }
 
 impl From<LogError> for ConvertError {
     fn from(e: LogError) -> Self {
-        ConvertError::Log(e)
+        ConvertError::Log(Box::new(e))
     }
 }
 
@@ -54,14 +54,14 @@ fn each_scan(
     let pass = scans.for_each_chunk(&mut |_, chunk: &[Scan]| -> Result<(), ConvertError> {
         chunk
             .iter()
-            .try_for_each(|s| write(s))
+            .try_for_each(&mut *write)
             .map_err(ConvertError::Write)
     });
     match pass {
         Ok(()) => Ok(()),
         Err(ConvertError::Write(e)) => Err(e),
         Err(ConvertError::Log(e)) => {
-            *log_error = Some(e);
+            *log_error = Some(*e);
             Err(io::Error::other("reading the log failed"))
         }
     }

@@ -4,6 +4,7 @@
 use super::input::InputFlags;
 use super::say;
 use anyhow::{Context, Result};
+use gridslam::filter::MapperConfig;
 use gridslam::log::ros::{bag_format, bag_info};
 use gridslam::log::ReaderOptions;
 use std::path::Path;
@@ -18,7 +19,8 @@ pub fn run(log: &Path, input: &InputFlags) -> Result<()> {
             .with_context(|| format!("reading bag '{}'", log.display()))?;
         say(&info)?;
     }
-    match input.load(log) {
+    // Only the stats are shown: a log beyond the mapping default is not held in memory.
+    match input.load_within(log, MapperConfig::default().scan_memory_bytes()) {
         Ok(loaded) => {
             say(&loaded.stats)?;
             if let Some(m) = loaded.marker {

@@ -4,9 +4,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use gridslam::geometry::Pose2;
 use gridslam::log::ros::BagOptions;
-use gridslam::log::{
-    load_scans, LoadedScans, LogStats, NoReturnMarker, ReaderOptions, Scan, ScanLog,
-};
+use gridslam::log::{load_scans, LoadedScans, ReaderOptions, Scan, ScanLog};
 use std::path::Path;
 
 /// How to read the log.
@@ -85,11 +83,9 @@ impl BagFlags {
     }
 }
 
-/// A log in memory.
+/// A log's scans in memory.
 pub struct LoadedLog {
     pub scans: Vec<Scan>,
-    pub stats: LogStats,
-    pub marker: Option<NoReturnMarker>,
 }
 
 impl InputFlags {
@@ -102,11 +98,7 @@ impl InputFlags {
                 path.display()
             );
         };
-        Ok(LoadedLog {
-            scans,
-            stats: loaded.stats,
-            marker: loaded.marker,
-        })
+        Ok(LoadedLog { scans })
     }
 
     /// The log, in memory if its scans take at most `memory_bytes`, else a file read again

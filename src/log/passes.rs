@@ -72,7 +72,7 @@ enum Source {
     /// A CARMEN log, with the reader options of its first read.
     Carmen(ReaderOptions),
     /// A bag, with what its first read chose.
-    Bag(BagScans),
+    Bag(Box<BagScans>),
 }
 
 /// A log file (CARMEN or bag) read again for every pass, with the stamps of its first read.

@@ -455,7 +455,7 @@ pub enum LoadedBag {
     /// Every scan, ranges included.
     Memory(Vec<Scan>),
     /// The scans took more than the budget: read again for each pass.
-    File(BagScans),
+    File(Box<BagScans>),
 }
 
 /// Reads the scans of the bag at `path` (a file or a ROS 2 bag directory), with odometry and
@@ -515,7 +515,7 @@ pub fn load_bag(
             Ok(())
         })?;
         let stats = source.conversion.finish(tally)?;
-        return Ok((LoadedBag::File(source), stats));
+        return Ok((LoadedBag::File(Box::new(source)), stats));
     }
     let messages = contents.scans.remove(&conversion.topic).unwrap_or_default();
     drop(contents);

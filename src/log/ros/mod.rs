@@ -2,9 +2,11 @@
 //! [`crate::log::Scan`] stream as CARMEN logs, and CARMEN logs written as MCAP.
 //!
 //! Layout: `source` tells the format and streams raw messages from `bag1`, `mcap` or
-//! `sqlite`; `wire` and `messages` decode LaserScan, Odometry and TFMessage from ROS 1 or
-//! CDR bytes; `contents` makes one pass collecting them, `tf` holds the transforms, and
-//! `bag_scans` turns it all into scans. `mcap_writer` writes the other way, with the serde
+//! `sqlite` (each reads the file as it goes: a chunk or a row at a time); `wire` and
+//! `messages` decode LaserScan, Odometry and TFMessage from ROS 1 or CDR bytes; `contents`
+//! makes one pass collecting them (the scans only within a memory budget), `tf` holds the
+//! transforms, and `bag_scans` turns it all into scans, in memory or, beyond the budget, as
+//! [`BagScans`] read again for each pass. `mcap_writer` writes the other way, with the serde
 //! types of `cdr_types`.
 
 mod bag1;

@@ -30,17 +30,17 @@ impl Seek for Counting {
     }
 }
 
+/// A reader's `read_from`, on counted bytes.
+type ReadFrom = fn(
+    Counting,
+    u64,
+    &str,
+    &mut dyn FnMut(BagMessage<'_>) -> Result<(), RosError>,
+) -> Result<(), RosError>;
+
 /// Reads `bytes` with `read_from`; the bytes read when the first message came, the bytes
 /// read in all, and the number of messages.
-fn read_counting(
-    bytes: Vec<u8>,
-    read_from: fn(
-        Counting,
-        u64,
-        &str,
-        &mut dyn FnMut(BagMessage<'_>) -> Result<(), RosError>,
-    ) -> Result<(), RosError>,
-) -> (u64, u64, u64) {
+fn read_counting(bytes: Vec<u8>, read_from: ReadFrom) -> (u64, u64, u64) {
     let read = Rc::new(Cell::new(0));
     let len = bytes.len() as u64;
     let input = Counting {
