@@ -66,9 +66,9 @@ pub struct MapperConfig {
     /// The back end between the filter and the refinement: submaps, loop closures and
     /// pose-graph optimisation.
     pub backend: BackendConfig,
-    /// A CARMEN log whose scans take more memory than this is not held in memory: the
-    /// refinement, the render and the check read it again from the file, MiB (0: always
-    /// read again). The result is the same either way.
+    /// A log (CARMEN or ROS bag) whose scans take more memory than this is not held in
+    /// memory: the refinement, the render and the check read it again from the file, MiB
+    /// (0: always read again). The result is the same either way.
     pub scan_memory_mib: f64,
 }
 
