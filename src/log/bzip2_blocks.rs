@@ -8,7 +8,7 @@
 //!
 //! [`BlockDecoder`] finds the magics bit by bit as it reads, copies each block into a stream
 //! of its own (header, the block, an end marker with the block's CRC as the stream's) and
-//! hands it to the `bzip2` crate on a worker thread, a few blocks ahead of the reader; the
+//! hands it to the `bzip2` crate in a task of rayon's pool, a few blocks ahead of the reader; the
 //! reader gets the blocks' bytes in file order, so the output is the serial decoder's, byte
 //! for byte. The crate checks each block's CRC; the reader checks each stream's combined
 //! CRC. Concatenated streams (pbzip2's output) are read one after another, as
@@ -24,7 +24,8 @@
 
 use std::collections::VecDeque;
 use std::io::{self, Read};
-use std::thread::JoinHandle;
+use std::sync::mpsc::{sync_channel, Receiver};
+use std::sync::Arc;
 
 const BLOCK_MAGIC: u64 = 0x3141_5926_5359;
 const END_MAGIC: u64 = 0x1772_4538_5090;
@@ -130,19 +131,61 @@ impl Piece {
         }
     }
 
-    /// The block's bytes, or the `bzip2` crate's complaint.
-    fn decode(&self) -> io::Result<Vec<u8>> {
+    /// The block's bytes in `out` (emptied first; a buffer of an earlier block, so that a
+    /// run reuses a few), or the `bzip2` crate's complaint.
+    fn decode(&self, mut out: Vec<u8>) -> io::Result<Vec<u8>> {
         let stream = self.as_stream();
-        let mut out = Vec::new();
+        out.clear();
+        // A block holds up to 100 kB × level before bzip2's first run-length stage, which
+        // mostly shrinks text: one allocation, not a run of doublings.
+        out.reserve(100_000 * usize::from(self.level.saturating_sub(b'0')));
         bzip2::read::BzDecoder::new(stream.as_slice()).read_to_end(&mut out)?;
         Ok(out)
+    }
+}
+
+/// A block's bytes, decoded or on their way.
+enum Decoding {
+    /// Decoded already (by the reader itself, inside a rayon task).
+    Done(io::Result<Vec<u8>>),
+    /// Being decoded by a task of rayon's pool.
+    Waiting(Receiver<io::Result<Vec<u8>>>),
+}
+
+impl Decoding {
+    /// Decodes `piece` into `buffer` on rayon's pool: its threads are the ones the filter
+    /// allocates its maps on next, so the decoders' memory (libbz2 takes about 3.7 MB per
+    /// 900 kB block) is reused there instead of adding to the run's peak in threads of its
+    /// own (Intel's whole run peaked at 107-113 MB with a thread per block, 94 MB before).
+    /// Inside a rayon task it decodes at once: a task blocked on another task of a
+    /// saturated pool would never wake.
+    fn start(piece: Arc<Piece>, buffer: Vec<u8>) -> Decoding {
+        if rayon::current_thread_index().is_some() {
+            return Decoding::Done(piece.decode(buffer));
+        }
+        let (tx, rx) = sync_channel(1);
+        rayon::spawn(move || {
+            // The reader may have been dropped; then nobody wants the bytes.
+            let _ = tx.send(piece.decode(buffer));
+        });
+        Decoding::Waiting(rx)
+    }
+
+    /// The bytes, waiting for them if need be.
+    fn finish(self) -> io::Result<Vec<u8>> {
+        match self {
+            Decoding::Done(r) => r,
+            Decoding::Waiting(rx) => rx
+                .recv()
+                .unwrap_or_else(|_| Err(corrupt("a bzip2 worker failed".into()))),
+        }
     }
 }
 
 /// What the reader takes next, in file order.
 enum Item {
     /// A block being decoded on a worker.
-    Block(Piece, JoinHandle<io::Result<Vec<u8>>>),
+    Block(Arc<Piece>, Decoding),
     /// The end of a stream with the combined CRC it gives, at that byte of the input.
     StreamEnd { crc: u32, at_byte: u64 },
 }
@@ -158,7 +201,7 @@ enum Scan {
     Done,
 }
 
-/// A reader of bzip2 data that decodes up to `threads` blocks ahead on worker threads.
+/// A reader of bzip2 data that decodes up to `threads` blocks ahead on rayon's pool.
 pub struct BlockDecoder<R> {
     input: R,
     /// Compressed bytes read and not yet dropped; `window[0]` is input byte `window_start`.
@@ -177,6 +220,8 @@ pub struct BlockDecoder<R> {
     scan_combined: u32,
     out: Vec<u8>,
     out_pos: usize,
+    /// Buffers of blocks read, for the next blocks' bytes.
+    spare: Vec<Vec<u8>>,
     /// An error of the scan, returned once the blocks before it are read.
     pending_error: Option<io::Error>,
     failed: bool,
@@ -206,6 +251,7 @@ impl<R: Read> BlockDecoder<R> {
             scan_combined: 0,
             out: Vec::new(),
             out_pos: 0,
+            spare: Vec::new(),
             pending_error: None,
             failed: false,
         }
@@ -439,16 +485,16 @@ impl<R: Read> BlockDecoder<R> {
                         self.window_start + self.window.len() as u64
                     )));
                 };
-                let piece = Piece {
+                let piece = Arc::new(Piece {
                     bits: self.copy_bits(start + MARKER_BITS, end),
                     len_bits: end - start - MARKER_BITS,
                     crc,
                     level,
                     at_byte,
-                };
-                let job = piece.clone();
-                let handle = std::thread::spawn(move || job.decode());
-                self.queue.push_back(Item::Block(piece, handle));
+                });
+                let buffer = self.spare.pop().unwrap_or_default();
+                let decoding = Decoding::start(Arc::clone(&piece), buffer);
+                self.queue.push_back(Item::Block(piece, decoding));
                 self.pos = end;
                 self.compact();
                 Ok(())
@@ -476,10 +522,10 @@ impl<R: Read> BlockDecoder<R> {
                         )));
                     }
                 }
-                Item::Block(piece, handle) => {
-                    let decoded = handle
-                        .join()
-                        .unwrap_or_else(|_| Err(corrupt("a bzip2 worker failed".into())));
+                Item::Block(piece, decoding) => {
+                    // Keep `ahead` blocks decoding while this one is read.
+                    self.fill_queue();
+                    let decoded = decoding.finish();
                     let bytes = match decoded {
                         Ok(bytes) => bytes,
                         Err(first) => self.retry_joined(&piece, first)?,
@@ -505,7 +551,7 @@ impl<R: Read> BlockDecoder<R> {
             return Err(describe(error));
         };
         let joined = piece.joined(next);
-        match joined.decode() {
+        match joined.decode(Vec::new()) {
             Ok(bytes) => {
                 self.queue.pop_front();
                 Ok(bytes)
@@ -523,7 +569,10 @@ impl<R: Read> Read for BlockDecoder<R> {
             }
             match self.next_block() {
                 Ok(Some(bytes)) => {
-                    self.out = bytes;
+                    let used = std::mem::replace(&mut self.out, bytes);
+                    if used.capacity() > 0 {
+                        self.spare.push(used);
+                    }
                     self.out_pos = 0;
                 }
                 Ok(None) => return Ok(0),
@@ -590,6 +639,18 @@ mod tests {
                 "{threads} threads"
             );
         }
+    }
+
+    #[test]
+    fn read_inside_a_one_thread_pool_the_blocks_are_decoded_in_place() {
+        // A task waiting on another task of a one-thread pool would wait forever.
+        let plain = text(20_000);
+        let bytes = compress(&plain, 1);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        assert_eq!(pool.install(|| decode_all(&bytes, 4)).unwrap(), plain);
     }
 
     #[test]
@@ -697,19 +758,17 @@ mod tests {
         };
         let crc = d.bits(start + 48, 32) as u32;
         let (a, b) = (piece(start + MARKER_BITS, split, crc), piece(split, end, 0));
-        assert!(a.decode().is_err() && b.decode().is_err());
-        assert_eq!(
-            piece(start + MARKER_BITS, end, crc).decode().unwrap(),
-            plain
-        );
+        assert!(a.decode(Vec::new()).is_err() && b.decode(Vec::new()).is_err());
+        let whole = piece(start + MARKER_BITS, end, crc);
+        assert_eq!(whole.decode(b"old bytes".to_vec()).unwrap(), plain);
         // The reader, handed the two halves as the scan would have found them, joins them
         // and checks the stream's CRC against the first half's only.
         let mut r = BlockDecoder::new(&[][..], 1);
         r.scan = Scan::Done;
         for p in [a, b] {
-            let job = p.clone();
-            r.queue
-                .push_back(Item::Block(p, std::thread::spawn(move || job.decode())));
+            let p = Arc::new(p);
+            let decoding = Decoding::start(Arc::clone(&p), Vec::new());
+            r.queue.push_back(Item::Block(p, decoding));
         }
         r.queue.push_back(Item::StreamEnd { crc, at_byte: 0 });
         let mut out = Vec::new();
