@@ -47,8 +47,8 @@ impl Compression {
     }
 }
 
-/// Reads up to `buf.len()` bytes, fewer only at end of input.
-fn read_prefix(r: &mut impl Read, buf: &mut [u8]) -> io::Result<usize> {
+/// Reads up to `buf.len()` bytes, fewer only at end of input; how many were read.
+pub(crate) fn read_prefix(r: &mut impl Read, buf: &mut [u8]) -> io::Result<usize> {
     let mut filled = 0;
     while filled < buf.len() {
         match r.read(&mut buf[filled..]) {

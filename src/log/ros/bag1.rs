@@ -14,10 +14,9 @@
 //! before anything of that size is allocated). Then the chunks are read in file order.
 
 use super::error::RosError;
-use super::source::BagMessage;
+use super::source::{open_with_len, BagMessage};
 use super::wire::Encoding;
 use std::collections::HashMap;
-use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
@@ -424,12 +423,7 @@ pub(crate) fn read<E: From<RosError>>(
     file: &str,
     visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), E>,
 ) -> Result<(), E> {
-    let open = |source| RosError::Open {
-        file: file.to_string(),
-        source,
-    };
-    let f = File::open(path).map_err(open)?;
-    let len = f.metadata().map_err(open)?.len();
+    let (f, len) = open_with_len(path, file)?;
     read_from(f, len, file, visit)
 }
 

@@ -10,11 +10,11 @@
 
 use super::error::RosError;
 use super::messages::MessageKind;
-use super::source::BagMessage;
+use super::source::{open_with_len, BagMessage};
 use super::wire::Encoding;
+use crate::log::input::read_prefix as read_up_to;
 use ::mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::HashMap;
-use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
@@ -89,20 +89,6 @@ fn u64_at(b: &[u8], at: usize) -> Option<u64> {
     let mut a = [0u8; 8];
     a.copy_from_slice(s);
     Some(u64::from_le_bytes(a))
-}
-
-/// Reads up to `buf.len()` bytes, fewer only at end of input; how many were read.
-fn read_up_to(r: &mut impl Read, buf: &mut [u8]) -> io::Result<usize> {
-    let mut filled = 0;
-    while filled < buf.len() {
-        match r.read(&mut buf[filled..]) {
-            Ok(0) => break,
-            Ok(n) => filled += n,
-            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(filled)
 }
 
 /// Moves `r` to byte `pos`, keeping its buffer when it holds it.
@@ -191,12 +177,7 @@ pub(crate) fn read<E: From<RosError>>(
     file: &str,
     visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), E>,
 ) -> Result<(), E> {
-    let open = |source| RosError::Open {
-        file: file.to_string(),
-        source,
-    };
-    let f = File::open(path).map_err(open)?;
-    let len = f.metadata().map_err(open)?.len();
+    let (f, len) = open_with_len(path, file)?;
     read_from(f, len, file, visit)
 }
 

@@ -133,6 +133,17 @@ fn bag_directory(dir: &Path, name: &str) -> Result<(BagFormat, Vec<PathBuf>), Ro
     Ok((format, files))
 }
 
+/// The bag file at `path` opened, and its length; errors name it as `file`.
+pub(crate) fn open_with_len(path: &Path, file: &str) -> Result<(std::fs::File, u64), RosError> {
+    let open = |source| RosError::Open {
+        file: file.to_string(),
+        source,
+    };
+    let f = std::fs::File::open(path).map_err(open)?;
+    let len = f.metadata().map_err(open)?.len();
+    Ok((f, len))
+}
+
 /// Calls `visit` with every message of the bag at `path` (a file or a ROS 2 bag directory), in
 /// file order; an error of `visit` ends the read and is returned.
 pub(crate) fn for_each_message<E: From<RosError>>(
