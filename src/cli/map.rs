@@ -21,7 +21,8 @@ use std::time::Instant;
 /// Map a log: writes map.pgm, map.yaml, map.png, trajectory.tum, stats.json, config.toml.
 #[derive(Debug, Args)]
 pub struct MapArgs {
-    /// CARMEN log (plain, .gz or .bz2, detected from the content).
+    /// CARMEN log (plain, .gz or .bz2), ROS 1 bag, ROS 2 MCAP or SQLite bag (file or bag
+    /// directory); the format is told by the content, not the name.
     pub log: PathBuf,
     /// Output directory (created; an existing non-empty one needs --force).
     #[arg(short, long, value_name = "DIR")]
