@@ -54,7 +54,7 @@ const READ_BYTES: usize = 1 << 16;
 
 /// A block's bits after its magic and CRC, copied out so that the first is the most
 /// significant bit of byte 0.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 struct Piece {
     bits: Vec<u8>,
     len_bits: u64,
@@ -127,7 +127,9 @@ impl Piece {
         Piece {
             bits: w.bytes,
             len_bits: w.len_bits,
-            ..self.clone()
+            crc: self.crc,
+            level: self.level,
+            at_byte: self.at_byte,
         }
     }
 

@@ -14,11 +14,10 @@
 //! before anything of that size is allocated). Then the chunks are read in file order.
 
 use super::error::RosError;
-use super::source::{open_with_len, BagMessage};
+use super::source::BagMessage;
 use super::wire::Encoding;
 use std::collections::HashMap;
 use std::io::{self, BufReader, Read, Seek, SeekFrom};
-use std::path::Path;
 
 /// First bytes of a ROS 1 bag.
 pub const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
@@ -417,17 +416,8 @@ fn chunk_messages<E: From<RosError>>(
     Ok(())
 }
 
-/// Calls `visit` with every message of the bag at `path`, in file order.
-pub(crate) fn read<E: From<RosError>>(
-    path: &Path,
-    file: &str,
-    visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), E>,
-) -> Result<(), E> {
-    let (f, len) = open_with_len(path, file)?;
-    read_from(f, len, file, visit)
-}
-
-/// As [`read`], from `input` of `len` bytes, named `file` in errors.
+/// Calls `visit` with every message of the bag `input` of `len` bytes, in file order; errors
+/// name it as `file`.
 pub(crate) fn read_from<R: Read + Seek, E: From<RosError>>(
     input: R,
     len: u64,

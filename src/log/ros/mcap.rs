@@ -10,13 +10,12 @@
 
 use super::error::RosError;
 use super::messages::MessageKind;
-use super::source::{open_with_len, BagMessage};
+use super::source::BagMessage;
 use super::wire::Encoding;
 use crate::log::input::read_prefix as read_up_to;
 use ::mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::HashMap;
 use std::io::{self, BufReader, Read, Seek, SeekFrom};
-use std::path::Path;
 
 /// First bytes of an MCAP file.
 pub const MAGIC: &[u8] = b"\x89MCAP0\r\n";
@@ -171,18 +170,8 @@ fn check_uncompressed_chunks<R: Read + Seek>(
     }
 }
 
-/// Calls `visit` with every message of the MCAP file at `path`, in file order.
-pub(crate) fn read<E: From<RosError>>(
-    path: &Path,
-    file: &str,
-    visit: &mut dyn FnMut(BagMessage<'_>) -> Result<(), E>,
-) -> Result<(), E> {
-    let (f, len) = open_with_len(path, file)?;
-    read_from(f, len, file, visit)
-}
-
-/// As [`read`], from `input` of `len` bytes, named `file` in errors: one pass over the record
-/// headers, then one over the records, a buffer's worth and one record (or one chunk's
+/// Calls `visit` with every message of the MCAP file `input` of `len` bytes, in file order,
+/// naming it `file` in errors: one pass over the record headers, then one over the records, a buffer's worth and one record (or one chunk's
 /// decompression window) in memory at a time.
 pub(crate) fn read_from<R: Read + Seek, E: From<RosError>>(
     input: R,

@@ -134,7 +134,7 @@ fn bag_directory(dir: &Path, name: &str) -> Result<(BagFormat, Vec<PathBuf>), Ro
 }
 
 /// The bag file at `path` opened, and its length; errors name it as `file`.
-pub(crate) fn open_with_len(path: &Path, file: &str) -> Result<(std::fs::File, u64), RosError> {
+fn open_with_len(path: &Path, file: &str) -> Result<(std::fs::File, u64), RosError> {
     let open = |source| RosError::Open {
         file: file.to_string(),
         source,
@@ -160,8 +160,14 @@ pub(crate) fn for_each_message<E: From<RosError>>(
     for f in &files {
         let file = f.display().to_string();
         match format {
-            BagFormat::Ros1 => bag1::read(f, &file, visit)?,
-            BagFormat::Mcap => mcap::read(f, &file, visit)?,
+            BagFormat::Ros1 => {
+                let (input, len) = open_with_len(f, &file)?;
+                bag1::read_from(input, len, &file, visit)?
+            }
+            BagFormat::Mcap => {
+                let (input, len) = open_with_len(f, &file)?;
+                mcap::read_from(input, len, &file, visit)?
+            }
             BagFormat::Sqlite => sqlite::read(f, &file, visit)?,
         }
     }
