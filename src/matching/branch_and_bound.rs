@@ -81,9 +81,16 @@ struct Level {
 }
 
 impl Level {
-    #[inline]
+    #[cfg(test)]
     fn get(&self, col: i64, row: i64) -> f32 {
         self.stored(col, row) as f32 / LEVEL_SCALE
+    }
+
+    /// Whether cell `(col, row)` is stored (not off the padded patch).
+    #[inline]
+    fn holds(&self, col: i64, row: i64) -> bool {
+        let (c, r) = (col + self.pad, row + self.pad);
+        c >= 0 && r >= 0 && c < self.width && r < self.height
     }
 
     #[inline]
@@ -216,6 +223,8 @@ struct Discretised {
     linear_cells: i64,
     /// Per heading (index `k + n`), the cell of every point at the window's centre.
     cells: Vec<Vec<(i64, i64)>>,
+    /// Per heading, the lowest and the highest column and row of `cells`.
+    boxes: Vec<((i64, i64), (i64, i64))>,
 }
 
 /// Angular step for which the farthest point moves by about one cell (Hess 2016, eq. (7)).
@@ -257,7 +266,7 @@ impl Discretised {
         };
         let linear_cells = ((lin / r).ceil() as i64).min(1 << 20);
         let angular_steps = ((ang / step).ceil() as i64).min(1 << 16);
-        let cells = (-angular_steps..=angular_steps)
+        let cells: Vec<Vec<(i64, i64)>> = (-angular_steps..=angular_steps)
             .map(|k| {
                 let pose = Pose2::new(center.x, center.y, center.theta + k as f64 * step);
                 let (s, c) = pose.theta.sin_cos();
@@ -275,8 +284,20 @@ impl Discretised {
                     .collect()
             })
             .collect();
+        let boxes = cells
+            .iter()
+            .map(|pts| {
+                pts.iter().fold(
+                    ((i64::MAX, i64::MAX), (i64::MIN, i64::MIN)),
+                    |((c0, r0), (c1, r1)), &(c, r)| {
+                        ((c0.min(c), r0.min(r)), (c1.max(c), r1.max(r)))
+                    },
+                )
+            })
+            .collect();
         Some(Discretised {
             center,
+            boxes,
             resolution_m: r,
             angular_step_rad: step,
             angular_steps,
@@ -286,17 +307,27 @@ impl Discretised {
     }
 
     /// Mean of level `h` at the points of heading index `a` shifted by `(dx, dy)` cells.
+    /// The stored fixed-point values are summed as integers (exact, and without a chain
+    /// of dependent float adds); where the points' bounding box lies inside the level no
+    /// point needs its own bounds test.
     #[inline]
     fn mean(&self, level: &Level, a: usize, dx: i64, dy: i64) -> f64 {
         let pts = &self.cells[a];
         if pts.is_empty() {
             return 0.0;
         }
-        let mut sum = 0.0f32;
-        for &(c, r) in pts {
-            sum += level.get(c + dx, r + dy);
-        }
-        sum as f64 / pts.len() as f64
+        let ((c0, r0), (c1, r1)) = self.boxes[a];
+        let sum: u64 = if level.holds(c0 + dx, r0 + dy) && level.holds(c1 + dx, r1 + dy) {
+            let base = (dy + level.pad) * level.width + dx + level.pad;
+            pts.iter()
+                .map(|&(c, r)| u64::from(level.values[(base + r * level.width + c) as usize]))
+                .sum()
+        } else {
+            pts.iter()
+                .map(|&(c, r)| u64::from(level.stored(c + dx, r + dy)))
+                .sum()
+        };
+        sum as f64 / (f64::from(LEVEL_SCALE) * pts.len() as f64)
     }
 
     fn pose(&self, a: usize, dx: i64, dy: i64) -> Pose2 {
