@@ -64,6 +64,11 @@ pub struct BackendConfig {
     /// After optimising, a closure whose error is still above this many standard
     /// deviations (`√χ²`) is rejected and the graph solved again without it.
     pub outlier_sigmas: f64,
+    /// Closures the first solve rejected that ask for the same correction, into one
+    /// submap from at least this many nodes, are tried together and kept when the graph
+    /// can take them (the loop the filter failed to close; see "Closure groups" in the
+    /// README).
+    pub min_group_closures: usize,
     /// Largest number of Levenberg–Marquardt iterations per solve.
     pub max_iterations: u32,
 }
@@ -96,6 +101,7 @@ impl Default for BackendConfig {
             loss: RobustLoss::Cauchy,
             loss_scale: 1.0,
             outlier_sigmas: 3.0,
+            min_group_closures: 3,
             max_iterations: 30,
         }
     }
@@ -160,6 +166,12 @@ impl BackendConfig {
         pos("closure_sigma_rad", self.closure_sigma_rad, 10.0)?;
         pos("loss_scale", self.loss_scale, 1e6)?;
         pos("outlier_sigmas", self.outlier_sigmas, 1e6)?;
+        if !(2..=1_000_000).contains(&self.min_group_closures) {
+            return Err(format!(
+                "backend.min_group_closures is {}, must lie in [2, 1000000]",
+                self.min_group_closures
+            ));
+        }
         if self.max_iterations == 0 || self.max_iterations > 1000 {
             return Err(format!(
                 "backend.max_iterations is {}, must lie in [1, 1000]",

@@ -79,6 +79,9 @@ pub struct BackendStats {
     pub rejected_by_kernel: usize,
     /// Closures kept in the final graph.
     pub closures_accepted: usize,
+    /// Groups of closures the first solve rejected and then kept together: each asked
+    /// for the same correction into one submap, and the graph could take them.
+    pub groups_accepted: usize,
     /// Every closure found.
     pub closures: Vec<ClosureRecord>,
     /// Robust cost of the final graph at the filter's poses.
@@ -174,9 +177,15 @@ pub fn close_loops(
         loss_scale: cfg.loss_scale,
     };
     // 4. Solve; reject the closures the solution still disagrees with; solve again.
-    let solution =
-        solve_rejecting_outliers(&chain, &closure_edges, &solver_cfg, cfg.outlier_sigmas)?;
+    let solution = solve_rejecting_outliers(
+        &chain,
+        &closure_edges,
+        &solver_cfg,
+        cfg.outlier_sigmas,
+        cfg.min_group_closures,
+    )?;
     stats.solver_iterations = solution.iterations;
+    stats.groups_accepted = solution.groups_accepted;
     let RobustSolution {
         nodes: optimised,
         kept: keep,

@@ -266,20 +266,36 @@ pub struct RobustSolution {
     pub report: Option<SolveReport>,
     /// Iterations over all solves.
     pub iterations: u32,
+    /// Groups of closures the first solve rejected and that were then accepted together
+    /// (see [`solve_rejecting_outliers`]).
+    pub groups_accepted: usize,
 }
 
 /// Solves `chain` plus `closures`; then rejects every closure whose error at the solution
 /// is still above `outlier_sigmas` standard deviations (`√χ²`) — the robust loss having
 /// kept it from bending the trajectory, the solution disagrees with it — and solves again
-/// from the initial poses without them.
+/// without them.
+///
+/// A robust loss cannot tell one wrong closure from a correct correction larger than the
+/// loss's scale: started from the filter's poses, it down-weights both. So before the
+/// second solve, the rejected closures into each submap anchor that agree with each other
+/// on the correction they ask for ([`consistent_group`]) are tried together: solved by
+/// plain least squares with the kept closures, the group is accepted when then every one
+/// of its closures and every kept closure lies within `outlier_sigmas`. A correction
+/// several independent matches agree on, and that the rest of the graph can take, is the
+/// loop the filter failed to close; one look-alike match stays rejected. The second solve
+/// starts from the accepted groups' solution. `min_group` closures (from distinct nodes)
+/// make a group.
 pub fn solve_rejecting_outliers(
     chain: &PoseGraph,
     closures: &[super::pose_graph::Edge],
     cfg: &SolverConfig,
     outlier_sigmas: f64,
+    min_group: usize,
 ) -> Result<RobustSolution, SolverError> {
-    let with = |keep: &[bool]| {
+    let with = |keep: &[bool], start: &[Pose2]| {
         let mut g = chain.clone();
+        g.nodes = start.to_vec();
         g.edges.extend(
             closures
                 .iter()
@@ -296,26 +312,148 @@ pub fn solve_rejecting_outliers(
         graph: chain.clone(),
         report: None,
         iterations: 0,
+        groups_accepted: 0,
     };
     if closures.is_empty() {
         return Ok(out);
     }
-    let g = with(&keep);
+    let g = with(&keep, &chain.nodes);
     let (nodes, report) = optimize(&g, cfg)?;
     out.iterations += report.iterations;
+    let fits = |e: &super::pose_graph::Edge, at: &[Pose2]| {
+        edge_chi2(e, at).max(0.0).sqrt() <= outlier_sigmas
+    };
     for (k, e) in closures.iter().enumerate() {
-        keep[k] = edge_chi2(e, &nodes).max(0.0).sqrt() <= outlier_sigmas;
+        keep[k] = fits(e, &nodes);
+    }
+    if keep.iter().all(|&k| k) {
+        out.kept = keep;
+        (out.graph, out.nodes, out.report) = (g, nodes, Some(report));
+        return Ok(out);
+    }
+    // Rejected groups, tried one at a time by plain least squares (Huber of infinite
+    // scale) from the filter's poses.
+    let least_squares = SolverConfig {
+        loss: RobustLoss::Huber,
+        loss_scale: f64::INFINITY,
+        ..*cfg
+    };
+    let mut start = nodes;
+    let mut anchors: Vec<usize> = closures
+        .iter()
+        .zip(&keep)
+        .filter(|(_, &k)| !k)
+        .map(|(e, _)| e.from)
+        .collect();
+    anchors.sort_unstable();
+    anchors.dedup();
+    for anchor in anchors {
+        let group = consistent_group(chain, closures, &keep, anchor, outlier_sigmas);
+        let mut nodes_in: Vec<usize> = group.iter().map(|&k| closures[k].to).collect();
+        nodes_in.sort_unstable();
+        nodes_in.dedup();
+        if nodes_in.len() < min_group {
+            continue;
+        }
+        let mut trial_keep = keep.clone();
+        for &k in &group {
+            trial_keep[k] = true;
+        }
+        let (trial, r) = optimize(&with(&trial_keep, &chain.nodes), &least_squares)?;
+        out.iterations += r.iterations;
+        let all_fit = closures
+            .iter()
+            .zip(&trial_keep)
+            .all(|(e, &k)| !k || fits(e, &trial));
+        if all_fit {
+            keep = trial_keep;
+            start = trial;
+            out.groups_accepted += 1;
+        }
+    }
+    if out.groups_accepted > 0 {
+        // The solution that took the groups is final: every closure in it lies within
+        // `outlier_sigmas`, and a robust solve from there would down-weight the groups'
+        // closures again (Cauchy at scale 1 halves a closure's weight at one standard
+        // deviation) and hand the chain back the fold. Rejected closures the new
+        // solution agrees with join it when the graph still takes every closure then.
+        let mut more = keep.clone();
+        for (k, e) in closures.iter().enumerate() {
+            more[k] = more[k] || fits(e, &start);
+        }
+        if more != keep {
+            let (trial, r) = optimize(&with(&more, &chain.nodes), &least_squares)?;
+            out.iterations += r.iterations;
+            if closures
+                .iter()
+                .zip(&more)
+                .all(|(e, &k)| !k || fits(e, &trial))
+            {
+                (keep, start) = (more, trial);
+            }
+        }
+        let g = with(&keep, &chain.nodes);
+        out.report = Some(SolveReport {
+            iterations: 0,
+            initial_cost: total_cost(&g, &chain.nodes, cfg),
+            final_cost: total_cost(&g, &start, cfg),
+        });
+        out.kept = keep;
+        (out.graph, out.nodes) = (g, start);
+        return Ok(out);
     }
     out.kept = keep.clone();
-    if keep.iter().all(|&k| k) {
-        (out.graph, out.nodes, out.report) = (g, nodes, Some(report));
-    } else if keep.iter().any(|&k| k) {
-        let g = with(&keep);
+    if keep.iter().any(|&k| k) {
+        let g = with(&keep, &chain.nodes);
         let (nodes, report) = optimize(&g, cfg)?;
         out.iterations += report.iterations;
         (out.graph, out.nodes, out.report) = (g, nodes, Some(report));
     }
     Ok(out)
+}
+
+/// The largest set of the closures into `anchor` that `keep` rejects and that ask for the
+/// same correction as one of them. A closure's correction is the change of its node's
+/// pose in the anchor's frame it asks for, `measurement ⊕ (anchor⁻¹ ⊕ node)⁻¹` at the
+/// filter's poses: where the filter came back displaced as a whole, every closure of the
+/// return asks for the same one. Two agree when their corrections differ by at most
+/// `sigmas` times the difference's standard deviation (√2 times a closure's, from its
+/// information). Indices into `closures`, in order.
+pub fn consistent_group(
+    chain: &PoseGraph,
+    closures: &[super::pose_graph::Edge],
+    keep: &[bool],
+    anchor: usize,
+    sigmas: f64,
+) -> Vec<usize> {
+    let members: Vec<(usize, Pose2, f64, f64)> = closures
+        .iter()
+        .enumerate()
+        .filter(|&(k, e)| !keep[k] && e.from == anchor)
+        .map(|(k, e)| {
+            let now = chain.nodes[e.from].between(chain.nodes[e.to]);
+            let correction = e.measurement.compose(now.inverse());
+            let sd_m = (2.0 / e.information[(0, 0)]).sqrt();
+            let sd_rad = (2.0 / e.information[(2, 2)]).sqrt();
+            (k, correction, sd_m, sd_rad)
+        })
+        .collect();
+    let agree = |a: &(usize, Pose2, f64, f64), b: &(usize, Pose2, f64, f64)| {
+        let d = a.1.between(b.1);
+        d.translation_norm() <= sigmas * a.2.max(b.2) && d.theta.abs() <= sigmas * a.3.max(b.3)
+    };
+    let mut best: Vec<usize> = Vec::new();
+    for seed in &members {
+        let set: Vec<usize> = members
+            .iter()
+            .filter(|m| agree(seed, m))
+            .map(|m| m.0)
+            .collect();
+        if set.len() > best.len() {
+            best = set;
+        }
+    }
+    best
 }
 
 #[cfg(test)]

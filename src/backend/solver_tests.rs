@@ -109,7 +109,7 @@ fn one_wrong_closure_does_not_fold_the_trajectory_under_the_robust_loss() {
     // solve without it gives back the exact trajectory.
     let closure = *g.edges.last().unwrap();
     for loss in [RobustLoss::Huber, RobustLoss::Cauchy] {
-        let sol = solve_rejecting_outliers(&chain, &[closure], &cfg(loss), 3.0).unwrap();
+        let sol = solve_rejecting_outliers(&chain, &[closure], &cfg(loss), 3.0, 3).unwrap();
         assert_eq!(sol.kept, vec![false], "{loss:?}");
         assert!(max_error(&sol.nodes, &truth) < 1e-9, "{loss:?}");
     }
@@ -141,7 +141,7 @@ fn a_true_closure_wins_over_a_wrong_one_and_only_the_wrong_one_is_rejected() {
         },
     ];
     for loss in [RobustLoss::Huber, RobustLoss::Cauchy] {
-        let sol = solve_rejecting_outliers(&chain, &closures, &cfg(loss), 3.0).unwrap();
+        let sol = solve_rejecting_outliers(&chain, &closures, &cfg(loss), 3.0, 3).unwrap();
         assert_eq!(sol.kept, vec![true, false], "{loss:?}");
         let end = sol.nodes[last];
         assert!(end.translation_norm() < 0.05, "{loss:?}: end at {end:?}");
@@ -243,4 +243,117 @@ fn submap_edges_tie_each_node_to_its_own_and_the_previous_anchor() {
     assert!(added
         .iter()
         .all(|e| crate::backend::edge_chi2(e, &g.nodes) < 1e-18));
+}
+
+/// Closures `to → from` at the true relative poses, one per node of `to`.
+fn true_closures(truth: &[Pose2], from: usize, to: &[usize], offset: Pose2) -> Vec<Edge> {
+    to.iter()
+        .map(|&k| Edge {
+            from,
+            to: k,
+            measurement: truth[from].between(truth[k]).compose(offset),
+            information: diagonal_information(0.05, 0.02),
+            kind: EdgeKind::Closure,
+        })
+        .collect()
+}
+
+/// The filter came back 2.7 m and 23° off (0.01 rad of heading drift per step, at the
+/// chain's own σ of 0.01 rad): four closures of the return into the first submap
+/// agree on that one correction. Started from the filter's poses, the robust loss
+/// down-weights them all and the first solve rejects them; tried together by least
+/// squares the graph takes them, and the loop closes.
+#[test]
+fn a_loop_the_filter_failed_to_close_is_taken_by_a_group_of_agreeing_closures() {
+    let truth = square_loop(10);
+    let start = drifted(&truth, 0.01, 1.0);
+    let last = truth.len() - 1;
+    let before = max_error(&start, &truth);
+    assert!(before > 2.0, "the drift should fold the loop: {before}");
+    let chain = PoseGraph::chain(&start, diagonal_information(0.05, 0.01));
+    let closures = true_closures(
+        &truth,
+        0,
+        &[last - 3, last - 2, last - 1, last],
+        Pose2::IDENTITY,
+    );
+    // Cauchy (the default): alone, the first solve rejects the four.
+    let cauchy = cfg(RobustLoss::Cauchy);
+    let alone = solve_rejecting_outliers(&chain, &closures, &cauchy, 3.0, 100).unwrap();
+    assert_eq!(alone.kept, vec![false; 4], "no group of 100 can form");
+    assert!(max_error(&alone.nodes, &truth) > 2.0);
+    // Huber's pull grows with the error and closes this loop by itself; with either loss
+    // the solve with groups gives the closed loop.
+    for loss in [RobustLoss::Huber, RobustLoss::Cauchy] {
+        let sol = solve_rejecting_outliers(&chain, &closures, &cfg(loss), 3.0, 3).unwrap();
+        assert_eq!(sol.kept, vec![true; 4], "{loss:?}");
+        let groups = (loss == RobustLoss::Cauchy) as usize;
+        assert_eq!(sol.groups_accepted, groups, "{loss:?}");
+        let end = sol.nodes[last];
+        assert!(end.translation_norm() < 0.1, "{loss:?}: end at {end:?}");
+        let after = max_error(&sol.nodes, &truth);
+        assert!(
+            after < 0.05 * before,
+            "{loss:?}: max error {before} -> {after}"
+        );
+    }
+}
+
+/// Three closures that agree with each other, all 3 m wrong (a look-alike place seen three
+/// times), against an exact and stiff chain: least squares cannot fit them, so they stay
+/// rejected and the trajectory stays as it was. Two agreeing closures are no group.
+#[test]
+fn a_group_the_graph_cannot_take_stays_rejected() {
+    let truth = square_loop(10);
+    let chain = PoseGraph::chain(&truth, diagonal_information(0.02, 0.005));
+    let wrong = true_closures(&truth, 5, &[24, 25, 26], Pose2::new(3.0, 0.0, 0.0));
+    for loss in [RobustLoss::Huber, RobustLoss::Cauchy] {
+        let sol = solve_rejecting_outliers(&chain, &wrong, &cfg(loss), 3.0, 3).unwrap();
+        assert_eq!(sol.kept, vec![false; 3], "{loss:?}");
+        assert_eq!(sol.groups_accepted, 0, "{loss:?}");
+        assert!(max_error(&sol.nodes, &truth) < 1e-9, "{loss:?}");
+    }
+    let chain = PoseGraph::chain(
+        &drifted(&truth, 0.01, 1.0),
+        diagonal_information(0.05, 0.01),
+    );
+    let last = truth.len() - 1;
+    let pair = true_closures(&truth, 0, &[last - 1, last], Pose2::IDENTITY);
+    let sol = solve_rejecting_outliers(&chain, &pair, &cfg(RobustLoss::Cauchy), 3.0, 3).unwrap();
+    assert_eq!(sol.kept, vec![false; 2]);
+    assert_eq!(sol.groups_accepted, 0);
+}
+
+#[test]
+fn closures_that_ask_for_one_correction_form_a_group_and_an_odd_one_does_not() {
+    let truth = square_loop(10);
+    let start = drifted(&truth, 0.01, 1.0);
+    let chain = PoseGraph::chain(&start, diagonal_information(0.05, 0.01));
+    let last = truth.len() - 1;
+    let mut closures = true_closures(&truth, 0, &[last - 2, last - 1, last], Pose2::IDENTITY);
+    // Into the same anchor, but asking for a different correction (a look-alike 2 m off).
+    closures.extend(true_closures(
+        &truth,
+        0,
+        &[last - 4],
+        Pose2::new(2.0, 0.0, 0.0),
+    ));
+    // Into another anchor.
+    closures.extend(true_closures(&truth, 3, &[last - 5], Pose2::IDENTITY));
+    let rejected = vec![false; closures.len()];
+    assert_eq!(
+        consistent_group(&chain, &closures, &rejected, 0, 3.0),
+        vec![0, 1, 2]
+    );
+    assert_eq!(
+        consistent_group(&chain, &closures, &rejected, 3, 3.0),
+        vec![4]
+    );
+    // Kept closures are not candidates.
+    let mut keep = rejected.clone();
+    keep[1] = true;
+    assert_eq!(
+        consistent_group(&chain, &closures, &keep, 0, 3.0),
+        vec![0, 2]
+    );
 }

@@ -250,6 +250,10 @@ pub struct BackendFlags {
     /// Reject closures still this many std. devs. off after optimising (default 3).
     #[arg(long, value_name = "SIGMAS")]
     pub closure_outlier: Option<f64>,
+    /// Closures rejected by the first solve that agree on one correction, into one
+    /// submap from at least this many scans, are tried together (default 3).
+    #[arg(long, value_name = "N")]
+    pub closure_group: Option<usize>,
     /// Largest Levenberg-Marquardt iterations per solve (default 30).
     #[arg(long, value_name = "N")]
     pub solver_iterations: Option<u32>,
@@ -350,6 +354,9 @@ impl BackendFlags {
         if let Some(v) = self.closure_outlier {
             b.outlier_sigmas = v;
         }
+        if let Some(v) = self.closure_group {
+            b.min_group_closures = v;
+        }
         if let Some(v) = self.solver_iterations {
             b.max_iterations = v;
         }
@@ -443,6 +450,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("backend.loss", "--closure-loss"),
     ("backend.loss_scale", "--closure-loss-scale"),
     ("backend.outlier_sigmas", "--closure-outlier"),
+    ("backend.min_group_closures", "--closure-group"),
     ("backend.max_iterations", "--solver-iterations"),
 ];
 
