@@ -327,6 +327,7 @@ pub fn map_log_cancellable(
             sensor: cfg.sensor,
             limits: cfg.limits,
             matcher: cfg.matcher,
+            motion: cfg.motion,
         };
         let out = close_loops(&node_scans, &processed, &cfg.backend, &settings)?;
         if out.changed {

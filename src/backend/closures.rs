@@ -97,6 +97,9 @@ pub struct SensorSettings {
     pub limits: MapLimits,
     /// The hill climb that refines a closure.
     pub matcher: MatcherConfig,
+    /// The filter's odometry noise: a consecutive step beyond 3 σ of it is a jump the
+    /// filter made (see `backend::jumps`).
+    pub motion: crate::filter::MotionModelConfig,
 }
 
 /// Matches every candidate; `None` where nothing in the window reached `cfg.min_score`.

@@ -79,6 +79,10 @@ pub struct BackendStats {
     pub rejected_by_kernel: usize,
     /// Closures kept in the final graph.
     pub closures_accepted: usize,
+    /// Consecutive steps where the filter's relative pose and the odometry's differ by
+    /// more than 3 σ of the motion noise; their edges are loosened and no submap edge
+    /// crosses them.
+    pub jumps: usize,
     /// Groups of closures the first solve rejected and then kept together: each asked
     /// for the same correction into one submap, and the graph could take them.
     pub groups_accepted: usize,
@@ -107,6 +111,52 @@ pub struct BackendOutput {
     pub changed: bool,
     /// What happened.
     pub stats: BackendStats,
+}
+
+/// Per node, whether the filter's step into it from the previous node differs from the
+/// odometry's (`odometry`, one pose per node) by more than 3 standard deviations of the
+/// motion noise for that step, in x, y or θ: where a wide search moved the particle
+/// rather than its motion.
+pub fn jumps(
+    odometry: &[Pose2],
+    poses: &[Pose2],
+    motion: &crate::filter::MotionModelConfig,
+) -> Vec<bool> {
+    let mut out = vec![false; poses.len()];
+    for k in 1..poses.len().min(odometry.len()) {
+        let step = odometry[k - 1].between(odometry[k]);
+        let d = step.between(poses[k - 1].between(poses[k]));
+        let (sx, sy, st) = motion.sigmas(step);
+        // The motion model's own floors, so that a step without motion has some.
+        let (sx, sy, st) = (sx.max(0.01), sy.max(0.01), st.max(0.005));
+        out[k] = d.x.abs() > 3.0 * sx || d.y.abs() > 3.0 * sy || d.theta.abs() > 3.0 * st;
+    }
+    out
+}
+
+/// The consecutive edge into every node of `jumps` gets the size of the disagreement
+/// between the filter's step and the odometry's as its standard deviation (at least the
+/// usual one). A wide search moved the particle there: an odometry fault, or drift the
+/// filter corrected at once when it came back to mapped space. The edge holds that jump
+/// rigidly no better than the odometry's step, so the closures on either side decide
+/// where it goes: drift corrected at once is spread back over the loop it built up in.
+pub fn loosen_jumps(
+    chain: &mut PoseGraph,
+    odometry: &[Pose2],
+    jumps: &[bool],
+    cfg: &BackendConfig,
+) {
+    for edge in chain.edges.iter_mut() {
+        if edge.kind != EdgeKind::Sequential || !jumps.get(edge.to).copied().unwrap_or(false) {
+            continue;
+        }
+        let d = odometry[edge.from]
+            .between(odometry[edge.to])
+            .between(edge.measurement);
+        let sigma_m = d.translation_norm().max(cfg.sequential_sigma_m);
+        let sigma_rad = d.theta.abs().max(cfg.sequential_sigma_rad);
+        edge.information = diagonal_information(sigma_m, sigma_rad);
+    }
 }
 
 fn sigmas(edge: &Edge, nodes: &[Pose2]) -> f64 {
@@ -154,8 +204,12 @@ pub fn close_loops(
     let t1 = Instant::now();
     let sequential_info = diagonal_information(cfg.sequential_sigma_m, cfg.sequential_sigma_rad);
     let mut chain = PoseGraph::chain(&poses, sequential_info);
+    let odometry: Vec<Pose2> = node_scans.iter().map(|s| s.odometry).collect();
+    let jumps = jumps(&odometry, &poses, &settings.motion);
+    loosen_jumps(&mut chain, &odometry, &jumps, cfg);
+    stats.jumps = jumps.iter().filter(|&&j| j).count();
     if cfg.submap_edges {
-        chain.add_submap_edges(&submaps, sequential_info);
+        chain.add_submap_edges(&submaps, sequential_info, &jumps);
     }
     let closure_info = diagonal_information(cfg.closure_sigma_m, cfg.closure_sigma_rad);
     let closure_edges: Vec<Edge> = found
@@ -223,3 +277,7 @@ pub fn close_loops(
         stats,
     })
 }
+
+#[cfg(test)]
+#[path = "jump_tests.rs"]
+mod jump_tests;

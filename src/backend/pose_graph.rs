@@ -77,12 +77,31 @@ impl PoseGraph {
     /// Hess et al. 2016 sec. V-A keep them), at the relative pose the nodes have now, with
     /// `information`. Where the chain alone lets the heading wander a little at every edge,
     /// these hold it over tens of nodes. `submaps` cover the nodes in order.
-    pub fn add_submap_edges(&mut self, submaps: &[Submap], information: Matrix3<f64>) {
+    /// No edge is added across a node of `jumps` (a node `k` with `jumps[k]`: the filter's
+    /// step into it is not its motion), so that a jump stays where the chain can move it.
+    pub fn add_submap_edges(
+        &mut self,
+        submaps: &[Submap],
+        information: Matrix3<f64>,
+        jumps: &[bool],
+    ) {
+        // jumps_up_to[k]: jumps at nodes 0..=k.
+        let jumps_up_to: Vec<usize> = jumps
+            .iter()
+            .scan(0, |n, &j| {
+                *n += j as usize;
+                Some(*n)
+            })
+            .collect();
+        let spans_jump = |a: usize, b: usize| {
+            let (lo, hi) = (a.min(b), a.max(b));
+            jumps_up_to.get(hi).copied().unwrap_or(0) > jumps_up_to.get(lo).copied().unwrap_or(0)
+        };
         for (s, sm) in submaps.iter().enumerate() {
             let previous = s.checked_sub(1).map(|p| submaps[p].anchor);
             for node in sm.first..=sm.last {
                 for anchor in std::iter::once(sm.anchor).chain(previous) {
-                    if anchor == node {
+                    if anchor == node || spans_jump(anchor, node) {
                         continue;
                     }
                     self.edges.push(Edge {

@@ -190,7 +190,7 @@ fn submap_edges_keep_a_slightly_wrong_closure_from_bending_an_exact_loop() {
         let info = diagonal_information(0.05, 0.01);
         let mut g = PoseGraph::chain(&truth, info);
         if with_submap_edges {
-            g.add_submap_edges(&submaps, info);
+            g.add_submap_edges(&submaps, info, &[]);
         }
         g.add_closure(0, last, closure, diagonal_information(0.05, 0.02));
         let (nodes, _) = optimize(&g, &cfg(RobustLoss::Cauchy)).unwrap();
@@ -220,7 +220,7 @@ fn submap_edges_tie_each_node_to_its_own_and_the_previous_anchor() {
     assert!(submaps.len() >= 4);
     let mut g = PoseGraph::chain(&poses, diagonal_information(0.05, 0.01));
     let chained = g.edges.len();
-    g.add_submap_edges(&submaps, diagonal_information(0.05, 0.01));
+    g.add_submap_edges(&submaps, diagonal_information(0.05, 0.01), &[]);
     let added: Vec<&Edge> = g.edges[chained..].iter().collect();
     for (s, sm) in submaps.iter().enumerate() {
         for node in sm.first..=sm.last {

@@ -1,0 +1,110 @@
+use super::*;
+use crate::backend::solver::{solve_rejecting_outliers, RobustLoss, SolverConfig};
+use crate::filter::MotionModelConfig;
+
+/// Straight 0.5 m steps east.
+fn straight(n: usize) -> Vec<Pose2> {
+    (0..n)
+        .map(|k| Pose2::new(0.5 * k as f64, 0.0, 0.0))
+        .collect()
+}
+
+#[test]
+fn a_jump_is_a_step_the_odometry_did_not_make() {
+    let odometry = straight(10);
+    let mut poses = odometry.clone();
+    // The matcher's usual corrections: 2 cm and 0.3° on every step.
+    for (k, p) in poses.iter_mut().enumerate() {
+        *p = Pose2::new(p.x + 0.02 * (k % 2) as f64, p.y, 0.005 * (k % 2) as f64);
+    }
+    // A wide search moved the particle 0.8 m back at node 6 (and it stayed moved).
+    for p in &mut poses[6..] {
+        p.x -= 0.8;
+    }
+    let j = jumps(&odometry, &poses, &MotionModelConfig::default());
+    assert_eq!(
+        j,
+        [false, false, false, false, false, false, true, false, false, false]
+    );
+}
+
+/// A square loop of 1 m steps whose heading drifts, until node `snap`, where the filter
+/// came back to mapped space and a wide search put it where it really is (the drift
+/// corrected at once); from there on its poses are right.
+fn snapped_loop(side: usize, drift_rad: f64, snap: usize) -> (Vec<Pose2>, Vec<Pose2>) {
+    let mut truth = vec![Pose2::IDENTITY];
+    for k in 0..4 * side {
+        let turn = if (k + 1) % side == 0 {
+            std::f64::consts::FRAC_PI_2
+        } else {
+            0.0
+        };
+        let last = *truth.last().unwrap();
+        truth.push(last.compose(Pose2::new(1.0, 0.0, turn)));
+    }
+    let mut filter = vec![truth[0]];
+    for k in 1..truth.len() {
+        if k >= snap {
+            filter.push(truth[k]);
+            continue;
+        }
+        let d = truth[k - 1].between(truth[k]);
+        let last = filter[k - 1];
+        filter.push(last.compose(Pose2::new(d.x, d.y, d.theta + drift_rad)));
+    }
+    (truth, filter)
+}
+
+#[test]
+fn drift_the_filter_corrected_at_once_is_spread_back_over_the_loop() {
+    let (truth, filter) = snapped_loop(10, 0.004, 36);
+    // The odometry is the truth here: the jump at node 36 is no motion.
+    let cfg = BackendConfig::default();
+    let j = jumps(&truth, &filter, &MotionModelConfig::default());
+    assert_eq!(j.iter().filter(|&&x| x).count(), 1);
+    assert!(j[36]);
+    let info = diagonal_information(cfg.sequential_sigma_m, cfg.sequential_sigma_rad);
+    let closure = |to: usize| Edge {
+        from: 0,
+        to,
+        measurement: truth[0].between(truth[to]),
+        information: diagonal_information(cfg.closure_sigma_m, cfg.closure_sigma_rad),
+        kind: EdgeKind::Closure,
+    };
+    // The return seen from the start: three scans before the jump, two after.
+    let closures = [
+        closure(31),
+        closure(33),
+        closure(35),
+        closure(38),
+        closure(40),
+    ];
+    let solver = SolverConfig {
+        max_iterations: 50,
+        loss: RobustLoss::Cauchy,
+        loss_scale: 1.0,
+    };
+    let error_before_jump = |nodes: &[Pose2]| {
+        (0..36)
+            .map(|k| (nodes[k].x - truth[k].x).hypot(nodes[k].y - truth[k].y))
+            .fold(0.0, f64::max)
+    };
+    let before = error_before_jump(&filter);
+    assert!(before > 0.5, "the drift should be large: {before}");
+    // The chain holds the jump as rigidly as any step: the closures before it are
+    // rejected, even tried as a group, and the loop keeps its fold.
+    let rigid = PoseGraph::chain(&filter, info);
+    let sol = solve_rejecting_outliers(&rigid, &closures, &solver, 3.0, 3).unwrap();
+    assert_eq!(sol.kept[..3], [false; 3], "{:?}", sol.kept);
+    assert!(error_before_jump(&sol.nodes) > 0.5 * before);
+    // Loosened, the jump goes back over the loop.
+    let mut loose = PoseGraph::chain(&filter, info);
+    loosen_jumps(&mut loose, &truth, &j, &cfg);
+    let sol = solve_rejecting_outliers(&loose, &closures, &solver, 3.0, 3).unwrap();
+    assert_eq!(sol.kept, vec![true; 5]);
+    let after = error_before_jump(&sol.nodes);
+    assert!(
+        after < 0.2 * before,
+        "max error before the jump {before} -> {after}"
+    );
+}
