@@ -1,4 +1,5 @@
 use super::*;
+use crate::backend::solver::tests::square_loop;
 use crate::backend::solver::{solve_rejecting_outliers, RobustLoss, SolverConfig};
 use crate::filter::MotionModelConfig;
 
@@ -32,16 +33,7 @@ fn a_jump_is_a_step_the_odometry_did_not_make() {
 /// came back to mapped space and a wide search put it where it really is (the drift
 /// corrected at once); from there on its poses are right.
 fn snapped_loop(side: usize, drift_rad: f64, snap: usize) -> (Vec<Pose2>, Vec<Pose2>) {
-    let mut truth = vec![Pose2::IDENTITY];
-    for k in 0..4 * side {
-        let turn = if (k + 1) % side == 0 {
-            std::f64::consts::FRAC_PI_2
-        } else {
-            0.0
-        };
-        let last = *truth.last().unwrap();
-        truth.push(last.compose(Pose2::new(1.0, 0.0, turn)));
-    }
+    let truth = square_loop(side);
     let mut filter = vec![truth[0]];
     for k in 1..truth.len() {
         if k >= snap {

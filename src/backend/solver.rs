@@ -458,4 +458,4 @@ pub fn consistent_group(
 
 #[cfg(test)]
 #[path = "solver_tests.rs"]
-mod tests;
+pub(super) mod tests;

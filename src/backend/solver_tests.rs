@@ -3,7 +3,7 @@ use crate::backend::pose_graph::{diagonal_information, Edge, EdgeKind};
 
 /// A closed square loop of `4 * side` unit steps, 90° turns at the corners: node `k`'s true
 /// pose. The last node is back at the first.
-fn square_loop(side: usize) -> Vec<Pose2> {
+pub(in crate::backend) fn square_loop(side: usize) -> Vec<Pose2> {
     let mut poses = vec![Pose2::IDENTITY];
     for k in 0..4 * side {
         let turn = if (k + 1) % side == 0 {
