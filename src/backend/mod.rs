@@ -128,7 +128,8 @@ pub fn jumps(
         let d = step.between(poses[k - 1].between(poses[k]));
         let (sx, sy, st) = motion.sigmas(step);
         // The motion model's own floors, so that a step without motion has some.
-        let (sx, sy, st) = (sx.max(0.01), sy.max(0.01), st.max(0.005));
+        let [fx, fy, ft] = crate::filter::MOTION_SIGMA_FLOOR;
+        let (sx, sy, st) = (sx.max(fx), sy.max(fy), st.max(ft));
         out[k] = d.x.abs() > 3.0 * sx || d.y.abs() > 3.0 * sy || d.theta.abs() > 3.0 * st;
     }
     out

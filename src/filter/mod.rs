@@ -13,6 +13,7 @@ mod wide_search;
 pub use config::{ConfigError, MapperConfig, RefineConfig};
 pub use gaussian_proposal::{GaussianConfig, GaussianProposal, GaussianSampling, ProposalKind};
 pub use mapper::{Mapper, MapperError, StepStats};
+pub(crate) use motion_model::MOTION_SIGMA_FLOOR;
 pub use motion_model::{MotionModelConfig, MotionPrior};
 pub use particle::Particle;
 pub use resampling::{low_variance_resample, neff, normalized_weights};

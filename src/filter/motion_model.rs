@@ -84,7 +84,7 @@ impl MotionModelConfig {
 
 /// Smallest standard deviations of the motion model's density, so that a step with no
 /// translation or no rotation still has a density (m, m, rad).
-const MOTION_SIGMA_FLOOR: [f64; 3] = [0.01, 0.01, 0.005];
+pub(crate) const MOTION_SIGMA_FLOOR: [f64; 3] = [0.01, 0.01, 0.005];
 
 /// The motion model's density p(x | x_{t-1}, u) of the odometry step since the last
 /// processed scan, with the standard deviations of that whole step (see the Gaussian proposal's module docs).
