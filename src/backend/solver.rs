@@ -283,9 +283,9 @@ pub struct RobustSolution {
 /// plain least squares with the kept closures, the group is accepted when then every one
 /// of its closures and every kept closure lies within `outlier_sigmas`. A correction
 /// several independent matches agree on, and that the rest of the graph can take, is the
-/// loop the filter failed to close; one look-alike match stays rejected. The second solve
-/// starts from the accepted groups' solution. `min_group` closures (from distinct nodes)
-/// make a group.
+/// loop the filter failed to close; one look-alike match stays rejected. When a group is
+/// accepted, that least-squares solution is the result (no second robust solve).
+/// `min_group` closures (from distinct nodes) make a group.
 pub fn solve_rejecting_outliers(
     chain: &PoseGraph,
     closures: &[super::pose_graph::Edge],
@@ -338,6 +338,18 @@ pub fn solve_rejecting_outliers(
         loss_scale: f64::INFINITY,
         ..*cfg
     };
+    // The least-squares solution with the closures `keep` names, from the filter's
+    // poses, when every one of them then fits.
+    let mut fitting = |keep: &[bool]| -> Result<Option<Vec<Pose2>>, SolverError> {
+        let (trial, r) = optimize(&with(keep, &chain.nodes), &least_squares)?;
+        out.iterations += r.iterations;
+        let all_fit = closures
+            .iter()
+            .zip(keep)
+            .all(|(e, &k)| !k || fits(e, &trial));
+        Ok(all_fit.then_some(trial))
+    };
+    let mut groups_accepted = 0;
     let mut start = nodes;
     let mut anchors: Vec<usize> = closures
         .iter()
@@ -359,19 +371,13 @@ pub fn solve_rejecting_outliers(
         for &k in &group {
             trial_keep[k] = true;
         }
-        let (trial, r) = optimize(&with(&trial_keep, &chain.nodes), &least_squares)?;
-        out.iterations += r.iterations;
-        let all_fit = closures
-            .iter()
-            .zip(&trial_keep)
-            .all(|(e, &k)| !k || fits(e, &trial));
-        if all_fit {
+        if let Some(trial) = fitting(&trial_keep)? {
             keep = trial_keep;
             start = trial;
-            out.groups_accepted += 1;
+            groups_accepted += 1;
         }
     }
-    if out.groups_accepted > 0 {
+    if groups_accepted > 0 {
         // The solution that took the groups is final: every closure in it lies within
         // `outlier_sigmas`, and a robust solve from there would down-weight the groups'
         // closures again (Cauchy at scale 1 halves a closure's weight at one standard
@@ -382,16 +388,11 @@ pub fn solve_rejecting_outliers(
             more[k] = more[k] || fits(e, &start);
         }
         if more != keep {
-            let (trial, r) = optimize(&with(&more, &chain.nodes), &least_squares)?;
-            out.iterations += r.iterations;
-            if closures
-                .iter()
-                .zip(&more)
-                .all(|(e, &k)| !k || fits(e, &trial))
-            {
+            if let Some(trial) = fitting(&more)? {
                 (keep, start) = (more, trial);
             }
         }
+        out.groups_accepted = groups_accepted;
         let g = with(&keep, &chain.nodes);
         out.report = Some(SolveReport {
             iterations: 0,

@@ -248,26 +248,31 @@ impl WideSearch {
         out.local_agreement = local_agreement;
         out.local_overlap = local_overlap;
         let median = median(&self.recent);
-        let scatter = median.map(|m| mad(&self.recent, m));
+        let poor = median.is_some_and(|m| local_agreement < cfg.trigger_ratio * m);
+        // Where the probe runs (auto mode, the local match below `accept_ratio` of the
+        // median but not poor), the gain a match found from a failure hypothesis must
+        // show: far outside the scatter of this log's agreements (on ACES the probe's
+        // false finds gained 1.7-3.2 times it, the faults it found in simulated logs and
+        // FR079 11-23 times). The scatter is of the agreements before this scan's.
+        let probe = median
+            .filter(|&m| {
+                cfg.mode == WideSearchMode::Auto
+                    && cfg.probe_failures
+                    && !poor
+                    && local_agreement < cfg.accept_ratio * m
+            })
+            .map(|m| (m, cfg.probe_gain_mads * mad(&self.recent, m)));
         self.recent.push_back(local_agreement);
         if self.recent.len() > cfg.history {
             self.recent.pop_front();
         }
-        let poor = median.is_some_and(|m| local_agreement < cfg.trigger_ratio * m);
-        // The gain a match found from a failure hypothesis must show: far outside the
-        // scatter of this log's agreements (on ACES the probe's false finds gained 1.7-3.2
-        // times it, the faults it found in simulated logs and FR079 11-23 times).
-        let probe_gain = scatter.map_or(f64::INFINITY, |d| cfg.probe_gain_mads * d);
-        if cfg.mode == WideSearchMode::Auto && cfg.probe_failures && !poor {
-            out.probe_found = median.is_some_and(|m| {
-                local_agreement < cfg.accept_ratio * m
-                    && odometry_failures(predicted, step).any(|start| {
-                        let p = hill_climb(field, start, hits, matcher);
-                        let (a, o) = agreement(field, grid, p.pose, hits);
-                        a >= cfg.accept_ratio * m
-                            && a > local_agreement + probe_gain
-                            && o >= 0.5 * local_overlap
-                    })
+        if let Some((m, probe_gain)) = probe {
+            out.probe_found = odometry_failures(predicted, step).any(|start| {
+                let p = hill_climb(field, start, hits, matcher);
+                let (a, o) = agreement(field, grid, p.pose, hits);
+                a >= cfg.accept_ratio * m
+                    && a > local_agreement + probe_gain
+                    && o >= 0.5 * local_overlap
             });
         }
         if !(cfg.mode == WideSearchMode::Always || poor || out.probe_found) {
@@ -328,10 +333,9 @@ impl WideSearch {
         out.wide_overlap = Some(wide_overlap);
         out.correction = Some(predicted.between(wide.pose));
         let typical = median.unwrap_or(wide_agreement);
-        let gain = if out.probe_found {
-            probe_gain
-        } else {
-            cfg.min_gain
+        let gain = match probe {
+            Some((_, probe_gain)) if out.probe_found => probe_gain,
+            _ => cfg.min_gain,
         };
         out.applied = rival.is_none()
             && wide_agreement > local_agreement + gain

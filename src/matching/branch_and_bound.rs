@@ -95,11 +95,10 @@ impl Level {
 
     #[inline]
     fn stored(&self, col: i64, row: i64) -> u16 {
-        let (c, r) = (col + self.pad, row + self.pad);
-        if c < 0 || r < 0 || c >= self.width || r >= self.height {
+        if !self.holds(col, row) {
             return 0;
         }
-        self.values[(r * self.width + c) as usize]
+        self.values[((row + self.pad) * self.width + col + self.pad) as usize]
     }
 }
 

@@ -171,8 +171,9 @@ fn check_uncompressed_chunks<R: Read + Seek>(
 }
 
 /// Calls `visit` with every message of the MCAP file `input` of `len` bytes, in file order,
-/// naming it `file` in errors: one pass over the record headers, then one over the records, a buffer's worth and one record (or one chunk's
-/// decompression window) in memory at a time.
+/// naming it `file` in errors: one pass over the record headers, then one over the
+/// records, a buffer's worth and one record (or one chunk's decompression window) in
+/// memory at a time.
 pub(crate) fn read_from<R: Read + Seek, E: From<RosError>>(
     input: R,
     len: u64,
