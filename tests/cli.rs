@@ -279,6 +279,14 @@ fn render_simulate_and_eval_work_on_the_bundled_world() {
         .success();
     let t: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
     assert!(t["ate"]["rmse_m"].as_f64().unwrap() < 1e-9);
+    assert!(
+        (t["ate"]["scale"].as_f64().unwrap() - 1.0).abs() < 1e-12,
+        "{t}"
+    );
+    assert!(
+        t["ate"]["similarity_rmse_m"].as_f64().unwrap() < 1e-9,
+        "{t}"
+    );
     // eval relations: relations made from the truth itself give zero error.
     let truth = gridslam::export::read_tum(&s1.join("truth.tum")).unwrap();
     let mut rel = String::new();

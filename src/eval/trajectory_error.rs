@@ -39,6 +39,13 @@ pub struct AteReport {
     pub rotation_rmse_deg: f64,
     /// The rigid transform applied to the estimate: `aligned = alignment ⊕ estimate`.
     pub alignment: Pose2,
+    /// Scale of the least-squares similarity transform from the estimate to the truth
+    /// (Umeyama 1991, with scale): above 1, the estimate is uniformly too small (a map
+    /// that came out short), below 1 too large. Exactly 1 only without scale error.
+    pub scale: f64,
+    /// Root-mean-square translational error after that similarity transform, metres: the
+    /// part of the error a uniform scale does not explain.
+    pub similarity_rmse_m: f64,
 }
 
 impl fmt::Display for AteReport {
@@ -54,6 +61,12 @@ impl fmt::Display for AteReport {
             self.median_m,
             self.max_m,
             self.rotation_rmse_deg
+        )?;
+        writeln!(
+            f,
+            "  with scale: the truth is {:.5} times the estimate; rmse after aligning with it \
+             {:.4} m",
+            self.scale, self.similarity_rmse_m
         )
     }
 }
@@ -127,6 +140,7 @@ pub fn ate(
         });
     }
     let alignment = fit_rigid(&pairs);
+    let (scale, similarity_rmse_m) = similarity_fit(&pairs, alignment.theta);
     let mut errors: Vec<f64> = Vec::with_capacity(pairs.len());
     let mut heading_sq = 0.0;
     for (e, t) in &pairs {
@@ -153,7 +167,45 @@ pub fn ate(
         max_m: errors.last().copied().unwrap_or(0.0),
         rotation_rmse_deg: (heading_sq / n).sqrt(),
         alignment,
+        scale,
+        similarity_rmse_m,
     })
+}
+
+/// The scale `s` of the similarity transform minimising `Σ |s·R(θ)(e_i − ē) + t̄ − t_i|²`
+/// over the positions of the pairs, and the RMS error it leaves. The optimal rotation is
+/// the rigid fit's `theta` (Umeyama 1991: scale does not change it); in the plane
+/// `s = (Σ (R e_c)·t_c) / Σ |e_c|²` over the centred points. All estimated points
+/// coincident: no scale can be told, 1 is returned.
+fn similarity_fit(pairs: &[(Pose2, Pose2)], theta: f64) -> (f64, f64) {
+    let n = pairs.len() as f64;
+    let (mut ce, mut ct) = (Point2::default(), Point2::default());
+    for (e, t) in pairs {
+        ce.x += e.x / n;
+        ce.y += e.y / n;
+        ct.x += t.x / n;
+        ct.y += t.y / n;
+    }
+    let (sin, cos) = theta.sin_cos();
+    let rotated = |e: &Pose2| {
+        let (x, y) = (e.x - ce.x, e.y - ce.y);
+        (cos * x - sin * y, sin * x + cos * y)
+    };
+    let (mut num, mut den) = (0.0, 0.0);
+    for (e, t) in pairs {
+        let (rx, ry) = rotated(e);
+        num += rx * (t.x - ct.x) + ry * (t.y - ct.y);
+        den += rx * rx + ry * ry;
+    }
+    let scale = if den > 0.0 { num / den } else { 1.0 };
+    let sq: f64 = pairs
+        .iter()
+        .map(|(e, t)| {
+            let (rx, ry) = rotated(e);
+            (scale * rx + ct.x - t.x).powi(2) + (scale * ry + ct.y - t.y).powi(2)
+        })
+        .sum();
+    (scale, (sq / n).sqrt())
 }
 
 /// The rigid transform `A` minimising `Σ |A(e_i) - t_i|²` over the positions of the
@@ -313,6 +365,37 @@ mod tests {
     }
 
     #[test]
+    fn a_scaled_moved_copy_has_its_scale_found_and_no_error_left_with_it() {
+        let t = curvy();
+        let g = Pose2::new(-3.0, 8.0, -1.1);
+        let shrunk: Vec<(f64, Pose2)> = t
+            .iter()
+            .map(|(s, p)| (*s, g.compose(Pose2::new(0.999 * p.x, 0.999 * p.y, p.theta))))
+            .collect();
+        let a = ate(&shrunk, &t, TOL).expect("matched");
+        assert!((a.scale - 1.0 / 0.999).abs() < 1e-9, "{a}");
+        assert!(a.similarity_rmse_m < 1e-9, "{a}");
+        assert!(a.rmse_m > 1e-3, "the rigid fit cannot undo a scale: {a}");
+        // Without scale error the scale is 1 and both errors agree; a second, unscaled
+        // error (a bend) stays in the similarity error.
+        let bent: Vec<(f64, Pose2)> = t
+            .iter()
+            .map(|(s, p)| (*s, Pose2::new(p.x, p.y + 0.05 * (p.x * 0.8).sin(), p.theta)))
+            .collect();
+        let b = ate(&bent, &t, TOL).expect("matched");
+        assert!((b.scale - 1.0).abs() < 0.01, "{b}");
+        assert!(
+            b.similarity_rmse_m > 0.02 && b.similarity_rmse_m <= b.rmse_m + 1e-12,
+            "{b}"
+        );
+        let text = a.to_string();
+        assert!(
+            text.contains("with scale: the truth is 1.00100 times the estimate"),
+            "{text}"
+        );
+    }
+
+    #[test]
     fn scale_drift_gives_known_errors() {
         let truth = line(40, 0.25);
         let est: Vec<(f64, Pose2)> = truth
@@ -326,6 +409,9 @@ mod tests {
             0.1 * (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64).sqrt();
         let a = ate(&est, &truth, TOL).expect("matched");
         assert!((a.rmse_m - expected).abs() < 1e-9, "{a} vs {expected}");
+        // The scale explains all of it.
+        assert!((a.scale - 1.0 / 1.1).abs() < 1e-12, "{a}");
+        assert!(a.similarity_rmse_m < 1e-12, "{a}");
         // Errors 0, then 0.025 m·m twice each for m = 1..=20: the 21st of 41 is 0.25 m.
         assert!(
             (a.max_m - 0.5).abs() < 1e-9 && (a.median_m - 0.25).abs() < 1e-9,
