@@ -156,27 +156,30 @@ fn stream(seed: u64, step: usize, slot: usize) -> Pcg64Mcg {
 /// `restart_stuck_climbs`: a climb from the motion sample (`first`) that ends below the
 /// noise-free prediction `predicted` may have stopped in a spurious optimum (a heading
 /// drawn 20° off). Climb again from the prediction; take that end only when the first is
-/// dead by the filter's own weighting: a log-likelihood gap over `dead_gap`, its smoothed
-/// weight below 1/N of the second's, which no resampling would keep. Such a particle could
-/// otherwise survive, carry a rotated map that later scans no longer contradict, and take
-/// over. Ends that differ by less (a corridor's ridge of equal scores) are left alone, so
-/// the particles keep their spread. Returns the match kept (its evaluations count both
-/// climbs) and whether it is the second.
+/// dead by the filter's own weighting (see [`first_end_is_dead`]), which no resampling
+/// would keep. Such a particle could otherwise survive, carry a rotated map that later
+/// scans no longer contradict, and take over. Ends that differ by less (a corridor's ridge
+/// of equal scores) are left alone, so the particles keep their spread. Returns the match
+/// kept (its evaluations count both climbs) and whether it is the second.
 fn restart_stuck_climb(
     field: &LikelihoodField,
     hits: &[[f32; 2]],
     first: MatchResult,
-    predicted: Pose2,
+    prior: &MotionPrior,
     matcher: &MatcherConfig,
-    dead_gap: f64,
+    weighting: DeadEnd,
 ) -> (MatchResult, bool) {
+    let predicted = prior.prev.compose(prior.step);
     if scan_score(field, predicted, hits) <= first.score {
         return (first, false);
     }
     let again = hill_climb(field, predicted, hits, matcher);
     let evaluations = first.evaluations + again.evaluations + 1;
     let ll = |pose| scan_log_likelihood(field, pose, hits, matcher.unmatched_beam_log_likelihood);
-    let taken = ll(again.pose) - ll(first.pose) > dead_gap;
+    let taken = weighting.first_end_is_dead(
+        ll(again.pose) - ll(first.pose),
+        prior.log_density(again.pose) - prior.log_density(first.pose),
+    );
     let kept = if taken { again } else { first };
     (
         MatchResult {
@@ -185,6 +188,34 @@ fn restart_stuck_climb(
         },
         taken,
     )
+}
+
+/// The filter's weighting of two ends of a particle's update, for [`restart_stuck_climb`].
+#[derive(Debug, Clone, Copy)]
+struct DeadEnd {
+    /// GMapping's smoothing: log-likelihoods are divided by `ogain · N` before weighting.
+    smoothing: f64,
+    /// Number of particles.
+    particles: usize,
+}
+
+impl DeadEnd {
+    /// Whether the first end is dead against the second: the scan prefers the second
+    /// (`ll_gain` = its log-likelihood minus the first's, > 0) and the second's smoothed
+    /// weight, times the motion model's density there, is over N times the first's:
+    /// `ll_gain / (ogain · N) + prior_gain > ln N`, with `prior_gain` the log-density of
+    /// the motion model at the second end minus at the first. At N times less, the first
+    /// end would carry below 1/N of the weight, which no resampling keeps. The motion
+    /// model counts because the climb moved the particle away from where it was drawn: the
+    /// improved proposal's target is the product of the scan's likelihood and the motion
+    /// model (Grisetti et al. 2007, eq. 9), and GMapping's weight at the mode leaves the
+    /// second factor out, as if it were flat between the ends. Between ends a few degrees
+    /// or centimetres apart it nearly is, and the rule is the likelihood gap
+    /// `ogain · N · ln N` alone (306 nats at 30 particles); a climb stuck 25° off, 2.2
+    /// standard deviations of GMapping's heading noise per 1 m update, needs about 92.
+    fn first_end_is_dead(&self, ll_gain: f64, prior_gain: f64) -> bool {
+        ll_gain > 0.0 && ll_gain / self.smoothing + prior_gain > (self.particles as f64).ln()
+    }
 }
 
 impl Mapper {
@@ -406,8 +437,10 @@ impl Mapper {
             }
         }
         let seed = cfg.seed;
-        // The log-likelihood gap at which a particle's smoothed weight is 1/N of another's.
-        let dead_gap = cfg.ogain * n as f64 * (n as f64).ln();
+        let weighting = DeadEnd {
+            smoothing: cfg.ogain * n as f64,
+            particles: n,
+        };
         let results: Vec<Result<StepResult, GridError>> = self
             .particles
             .par_iter_mut()
@@ -422,15 +455,16 @@ impl Mapper {
                     let mut m = hill_climb(&p.field, p.pose, &prepared.hits, &cfg.matcher);
                     let floor = cfg.matcher.unmatched_beam_log_likelihood;
                     let prev = p.last_processed_pose();
+                    let prior = MotionPrior::new(&cfg.motion, prev, step);
                     let mut restarted = false;
                     if cfg.restart_stuck_climbs {
                         (m, restarted) = restart_stuck_climb(
                             &p.field,
                             &prepared.hits,
                             m,
-                            prev.compose(step),
+                            &prior,
                             &cfg.matcher,
-                            dead_gap,
+                            weighting,
                         );
                     }
                     let (pose, l, sigmas) = match cfg.proposal {
@@ -443,7 +477,6 @@ impl Mapper {
                         // The paper: draw from the Gaussian around the mode, weight by η
                         // (G07 eqs. (15)-(19)).
                         ProposalKind::Gaussian => {
-                            let prior = MotionPrior::new(&cfg.motion, prev, step);
                             let g = gaussian_proposal::fit(
                                 &p.field,
                                 &prepared.hits,
@@ -600,6 +633,42 @@ impl Mapper {
 mod tests {
     use super::*;
     use crate::log::LaserGeometry;
+
+    /// The dead-end rule at 30 particles and GMapping's `ogain` 3, for two ends of one
+    /// 1 m update under the default motion model: the second at the prediction, the
+    /// first `heading_deg` off it.
+    fn dead(ll_gain: f64, heading_deg: f64) -> bool {
+        let weighting = DeadEnd {
+            smoothing: 3.0 * 30.0,
+            particles: 30,
+        };
+        let prior = MotionPrior::new(
+            &MotionModelConfig::default(),
+            Pose2::new(0.0, 0.0, 0.0),
+            Pose2::new(1.0, 0.0, 0.0),
+        );
+        let second = Pose2::new(1.0, 0.0, 0.0);
+        let first = Pose2::new(1.0, 0.0, heading_deg.to_radians());
+        weighting.first_end_is_dead(
+            ll_gain,
+            prior.log_density(second) - prior.log_density(first),
+        )
+    }
+
+    #[test]
+    fn a_stuck_end_is_dead_by_the_likelihood_gap_or_sooner_when_the_motion_model_says_so() {
+        // Ends a degree apart: the motion model barely tells them apart, and the gap must
+        // reach ogain · N · ln N = 306 nats.
+        assert!(!dead(300.0, 1.0) && dead(310.0, 1.0));
+        // The case of a perfect-odometry log that diverged: a climb stuck 25° off (2.2 σ
+        // of the 11.5° heading noise) and 270 nats below the climb from the prediction.
+        assert!(dead(270.0, 25.0));
+        assert!(!dead(270.0, 2.0));
+        // 8° off, 202 nats below (the reversed-drift loop's scan 743): still alive.
+        assert!(!dead(202.0, 8.0));
+        // The motion model alone never moves a particle the scan prefers where it is.
+        assert!(!dead(0.0, 60.0) && !dead(-5.0, 60.0));
+    }
 
     fn corridor_scan(i: usize, odometry: Pose2) -> Scan {
         // A robot in a 4 m wide corridor along x: walls at y = ±2.
