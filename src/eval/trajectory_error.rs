@@ -179,13 +179,7 @@ pub fn ate(
 /// coincident: no scale can be told, 1 is returned.
 fn similarity_fit(pairs: &[(Pose2, Pose2)], theta: f64) -> (f64, f64) {
     let n = pairs.len() as f64;
-    let (mut ce, mut ct) = (Point2::default(), Point2::default());
-    for (e, t) in pairs {
-        ce.x += e.x / n;
-        ce.y += e.y / n;
-        ct.x += t.x / n;
-        ct.y += t.y / n;
-    }
+    let (ce, ct) = centroids(pairs);
     let (sin, cos) = theta.sin_cos();
     let rotated = |e: &Pose2| {
         let (x, y) = (e.x - ce.x, e.y - ce.y);
@@ -208,9 +202,8 @@ fn similarity_fit(pairs: &[(Pose2, Pose2)], theta: f64) -> (f64, f64) {
     (scale, (sq / n).sqrt())
 }
 
-/// The rigid transform `A` minimising `Σ |A(e_i) - t_i|²` over the positions of the
-/// `(estimate, truth)` pairs (non-empty). Horn/Umeyama without scale, planar closed form.
-fn fit_rigid(pairs: &[(Pose2, Pose2)]) -> Pose2 {
+/// The centroids of the estimated and the true positions of the pairs (non-empty).
+fn centroids(pairs: &[(Pose2, Pose2)]) -> (Point2, Point2) {
     let n = pairs.len() as f64;
     let (mut ce, mut ct) = (Point2::default(), Point2::default());
     for (e, t) in pairs {
@@ -219,6 +212,13 @@ fn fit_rigid(pairs: &[(Pose2, Pose2)]) -> Pose2 {
         ct.x += t.x / n;
         ct.y += t.y / n;
     }
+    (ce, ct)
+}
+
+/// The rigid transform `A` minimising `Σ |A(e_i) - t_i|²` over the positions of the
+/// `(estimate, truth)` pairs (non-empty). Horn/Umeyama without scale, planar closed form.
+fn fit_rigid(pairs: &[(Pose2, Pose2)]) -> Pose2 {
+    let (ce, ct) = centroids(pairs);
     let (mut dot, mut cross) = (0.0, 0.0);
     for (e, t) in pairs {
         let (ex, ey) = (e.x - ce.x, e.y - ce.y);
