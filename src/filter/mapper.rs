@@ -156,7 +156,7 @@ fn stream(seed: u64, step: usize, slot: usize) -> Pcg64Mcg {
 /// `restart_stuck_climbs`: a climb from the motion sample (`first`) that ends below the
 /// noise-free prediction `predicted` may have stopped in a spurious optimum (a heading
 /// drawn 20° off). Climb again from the prediction; take that end only when the first is
-/// dead by the filter's own weighting (see [`first_end_is_dead`]), which no resampling
+/// dead by the filter's own weighting (see [`DeadEnd::first_end_is_dead`]), which no resampling
 /// would keep. Such a particle could otherwise survive, carry a rotated map that later
 /// scans no longer contradict, and take over. Ends that differ by less (a corridor's ridge
 /// of equal scores) are left alone, so the particles keep their spread. Returns the match
