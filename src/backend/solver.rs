@@ -279,7 +279,7 @@ pub struct RobustSolution {
 /// A robust loss cannot tell one wrong closure from a correct correction larger than the
 /// loss's scale: started from the filter's poses, it down-weights both. So before the
 /// second solve, the rejected closures into each submap anchor that agree with each other
-/// on the correction they ask for ([`consistent_group`]) are tried together: solved by
+/// on the correction they ask for (`consistent_group`) are tried together: solved by
 /// plain least squares with the kept closures, the group is accepted when then every one
 /// of its closures and every kept closure lies within `outlier_sigmas`. A correction
 /// several independent matches agree on, and that the rest of the graph can take, is the

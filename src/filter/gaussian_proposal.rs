@@ -75,7 +75,7 @@ pub enum GaussianSampling {
 pub struct GaussianConfig {
     /// The scan's log-likelihood is divided by this to fit μ and Σ.
     pub temperature: f64,
-    /// Where the product is evaluated (see [`fit`]).
+    /// Where the product is evaluated (see `fit`).
     pub sampling: GaussianSampling,
 }
 

@@ -268,7 +268,7 @@ pub struct LoadedScans {
     pub marker: Option<NoReturnMarker>,
 }
 
-/// Reads the log at `path` (any format [`read_log`] reads) once. `max_range_m` overrides
+/// Reads the log at `path` (any format [`super::input::read_log`] reads) once. `max_range_m` overrides
 /// every scan's maximum range; without it the log's repeated largest reading, when there
 /// is one below the scans' own maximum, becomes it ([`super::detect_no_return_range`]).
 /// A log (CARMEN or bag) whose ranges take more than `memory_bytes` is kept as a
