@@ -139,8 +139,9 @@ pub fn ate(
             tolerance_s,
         });
     }
-    let alignment = fit_rigid(&pairs);
-    let (scale, similarity_rmse_m) = similarity_fit(&pairs, alignment.theta);
+    let centres = centroids(&pairs);
+    let alignment = fit_rigid(&pairs, centres);
+    let (scale, similarity_rmse_m) = similarity_fit(&pairs, centres, alignment.theta);
     let mut errors: Vec<f64> = Vec::with_capacity(pairs.len());
     let mut heading_sq = 0.0;
     for (e, t) in &pairs {
@@ -175,11 +176,10 @@ pub fn ate(
 /// The scale `s` of the similarity transform minimising `Σ |s·R(θ)(e_i − ē) + t̄ − t_i|²`
 /// over the positions of the pairs, and the RMS error it leaves. The optimal rotation is
 /// the rigid fit's `theta` (Umeyama 1991: scale does not change it); in the plane
-/// `s = (Σ (R e_c)·t_c) / Σ |e_c|²` over the centred points. All estimated points
-/// coincident: no scale can be told, 1 is returned.
-fn similarity_fit(pairs: &[(Pose2, Pose2)], theta: f64) -> (f64, f64) {
+/// `s = (Σ (R e_c)·t_c) / Σ |e_c|²` over the points centred on `(ce, ct)` (their
+/// [`centroids`]). All estimated points coincident: no scale can be told, 1 is returned.
+fn similarity_fit(pairs: &[(Pose2, Pose2)], (ce, ct): (Point2, Point2), theta: f64) -> (f64, f64) {
     let n = pairs.len() as f64;
-    let (ce, ct) = centroids(pairs);
     let (sin, cos) = theta.sin_cos();
     let rotated = |e: &Pose2| {
         let (x, y) = (e.x - ce.x, e.y - ce.y);
@@ -216,9 +216,9 @@ fn centroids(pairs: &[(Pose2, Pose2)]) -> (Point2, Point2) {
 }
 
 /// The rigid transform `A` minimising `Σ |A(e_i) - t_i|²` over the positions of the
-/// `(estimate, truth)` pairs (non-empty). Horn/Umeyama without scale, planar closed form.
-fn fit_rigid(pairs: &[(Pose2, Pose2)]) -> Pose2 {
-    let (ce, ct) = centroids(pairs);
+/// `(estimate, truth)` pairs (non-empty), whose [`centroids`] are `(ce, ct)`.
+/// Horn/Umeyama without scale, planar closed form.
+fn fit_rigid(pairs: &[(Pose2, Pose2)], (ce, ct): (Point2, Point2)) -> Pose2 {
     let (mut dot, mut cross) = (0.0, 0.0);
     for (e, t) in pairs {
         let (ex, ey) = (e.x - ce.x, e.y - ce.y);
