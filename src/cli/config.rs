@@ -68,6 +68,10 @@ pub struct FilterFlags {
     /// Number of the climb's smallest steps that score every beam (default 2).
     #[arg(long, value_name = "N")]
     pub fine_levels: Option<u32>,
+    /// Those smallest steps climb on the field raised to this power, 1, 2 or 4: a field
+    /// √P times narrower (default 4).
+    #[arg(long, value_name = "P")]
+    pub fine_power: Option<u32>,
     /// Sigma of the likelihood field, metres [GMapping: sigma] (default 0.1).
     #[arg(long, value_name = "M")]
     pub field_sigma: Option<f64>,
@@ -395,6 +399,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("matcher.beam_skip", "--beam-skip"),
     ("matcher.coarse_beam_stride", "--coarse-beam-stride"),
     ("matcher.fine_levels", "--fine-levels"),
+    ("matcher.fine_power", "--fine-power"),
     ("field.sigma_m", "--field-sigma"),
     ("gaussian.temperature", "--gaussian-temperature"),
     ("wide.linear_window_m", "--wide-window"),
@@ -501,6 +506,7 @@ impl FilterFlags {
         set!(self.beam_skip, cfg.matcher.beam_skip);
         set!(self.coarse_beam_stride, cfg.matcher.coarse_beam_stride);
         set!(self.fine_levels, cfg.matcher.fine_levels);
+        set!(self.fine_power, cfg.matcher.fine_power);
         set!(self.field_sigma, cfg.field.sigma_m);
         set!(self.max_extent, cfg.limits.max_extent_m);
         set!(self.max_map_memory, cfg.limits.max_map_memory_mib);

@@ -29,6 +29,13 @@ pub struct MatcherConfig {
     pub coarse_beam_stride: usize,
     /// Number of the smallest step sizes that score every beam.
     pub fine_levels: u32,
+    /// Those smallest step sizes climb on the field raised to this power (1, 2 or 4): the
+    /// field of a Gaussian √`fine_power` times narrower than the field's `sigma_m`, from the
+    /// same stored values. The wide field's larger steps find the basin; the narrow one
+    /// places the scan, because the wide field's flat top over a wall's occupied cells
+    /// pulls endpoints into the wall, by more the wider it is (README, "Why maps come out
+    /// long under range noise"). The reported score stays the field's own.
+    pub fine_power: u32,
 }
 
 impl Default for MatcherConfig {
@@ -42,6 +49,7 @@ impl Default for MatcherConfig {
             beam_skip: 0,
             coarse_beam_stride: 1,
             fine_levels: 2,
+            fine_power: 4,
         }
     }
 }
@@ -105,6 +113,12 @@ impl MatcherConfig {
                 self.fine_levels
             ));
         }
+        if ![1, 2, 4].contains(&self.fine_power) {
+            return Err(format!(
+                "fine_power is {}, must be 1, 2 or 4",
+                self.fine_power
+            ));
+        }
         Ok(())
     }
 }
@@ -160,14 +174,36 @@ pub fn scan_score(field: &LikelihoodField, pose: Pose2, hits: &[[f32; 2]]) -> f6
     field.sum_samples(hits.iter().map(|&p| t.apply(p))) as f64
 }
 
-/// [`scan_score`] over every `stride`-th endpoint (the first, the `1 + stride`-th, ...).
-#[inline]
-fn strided_score(field: &LikelihoodField, pose: Pose2, hits: &[[f32; 2]], stride: usize) -> f64 {
-    if stride == 1 {
-        return scan_score(field, pose, hits);
+/// What one level of the climb maximises: the field value of every `stride`-th endpoint,
+/// raised to `power`.
+#[derive(Clone, Copy, PartialEq, Eq)]
+struct Objective {
+    stride: usize,
+    power: u32,
+}
+
+impl Objective {
+    /// [`scan_score`] itself.
+    const PLAIN: Objective = Objective {
+        stride: 1,
+        power: 1,
+    };
+
+    fn score(self, field: &LikelihoodField, pose: Pose2, hits: &[[f32; 2]]) -> f64 {
+        if self == Objective::PLAIN {
+            return scan_score(field, pose, hits);
+        }
+        let t = CellTransform::new(field, pose);
+        let points = hits.iter().step_by(self.stride).map(|&p| t.apply(p));
+        (match self.power {
+            1 => field.sum_samples(points),
+            2 => field.sum_mapped_samples(points, |v| v * v),
+            _ => field.sum_mapped_samples(points, |v| {
+                let q = v * v;
+                q * q
+            }),
+        }) as f64
     }
-    let t = CellTransform::new(field, pose);
-    field.sum_samples(hits.iter().step_by(stride).map(|&p| t.apply(p))) as f64
 }
 
 /// Log-likelihood of the endpoints `hits` at `pose`: the sum over beams of the log of the
@@ -200,18 +236,25 @@ pub fn hill_climb(
 ) -> MatchResult {
     const MAX_EVALUATIONS: u32 = 2000;
     // The large steps only find the basin; a subset of the beams tells it as well as all
-    // of them. The last `fine_levels` step sizes score every beam.
+    // of them, and the wide field's reach helps. The last `fine_levels` step sizes score
+    // every beam on the narrowed field (`fine_power`).
     let coarse_levels = cfg.iterations.saturating_sub(cfg.fine_levels);
-    let stride_at = |halvings: u32| {
+    let objective_at = |halvings: u32| {
         if halvings < coarse_levels {
-            cfg.coarse_beam_stride.max(1)
+            Objective {
+                stride: cfg.coarse_beam_stride.max(1),
+                power: 1,
+            }
         } else {
-            1
+            Objective {
+                stride: 1,
+                power: cfg.fine_power,
+            }
         }
     };
     let mut best = start;
-    let mut stride = stride_at(0);
-    let mut best_score = strided_score(field, start, hits, stride);
+    let mut objective = objective_at(0);
+    let mut best_score = objective.score(field, start, hits);
     let mut evaluations = 1;
     let (mut ls, mut as_) = (cfg.linear_step_m, cfg.angular_step_rad);
     let mut halvings = 0;
@@ -233,7 +276,7 @@ pub fn hill_climb(
             if last_move == Some(i ^ 1) {
                 continue;
             }
-            let sc = strided_score(field, m, hits, stride);
+            let sc = objective.score(field, m, hits);
             evaluations += 1;
             if sc > round_score {
                 round_score = sc;
@@ -249,17 +292,18 @@ pub fn hill_climb(
             ls *= 0.5;
             as_ *= 0.5;
             halvings += 1;
-            let next = stride_at(halvings);
-            if next != stride {
-                stride = next;
-                best_score = strided_score(field, best, hits, stride);
+            let next = objective_at(halvings);
+            if next != objective {
+                objective = next;
+                best_score = objective.score(field, best, hits);
                 evaluations += 1;
             }
         }
     }
-    if stride != 1 {
-        // Stopped by the evaluation cap while still coarse: report the full score.
+    if objective != Objective::PLAIN {
+        // Report the field's own score (the climb ended on a strided or narrowed one).
         best_score = scan_score(field, best, hits);
+        evaluations += 1;
     }
     let accepted = best_score >= cfg.minimum_score && !hits.is_empty();
     MatchResult {
@@ -366,6 +410,87 @@ pub(crate) mod tests {
         assert!(MatcherConfig {
             coarse_beam_stride: 0,
             ..full
+        }
+        .validate()
+        .is_err());
+    }
+
+    #[test]
+    fn the_finest_steps_climb_the_narrowed_field() {
+        // Endpoints jittered by a few centimetres, as range noise leaves them: the plain
+        // and the narrowed objectives then peak at different poses, and each climb ends
+        // where no finest step improves its own objective.
+        let (g, hits) = room();
+        let field = LikelihoodField::from_grid(&g, &FieldConfig::default());
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let noisy: Vec<[f32; 2]> = hits
+            .iter()
+            .map(|&[x, y]| {
+                let r = (x * x + y * y).sqrt();
+                let e = 1.0 + rng.gen_range(-0.03f32..0.03) / r.max(0.1);
+                [x * e, y * e]
+            })
+            .collect();
+        let narrowed = |pose: Pose2| {
+            let t = CellTransform::new(&field, pose);
+            let fourth = |v: f32| {
+                let q = v * v;
+                q * q
+            };
+            field.sum_mapped_samples(noisy.iter().map(|&p| t.apply(p)), fourth) as f64
+        };
+        let plain = |pose: Pose2| scan_score(&field, pose, &noisy);
+        let local_max = |f: &dyn Fn(Pose2) -> f64, p: Pose2, cfg: &MatcherConfig| {
+            let halving = 0.5f64.powi(cfg.iterations as i32);
+            let (l, a) = (cfg.linear_step_m * halving, cfg.angular_step_rad * halving);
+            [
+                (l, 0.0, 0.0),
+                (-l, 0.0, 0.0),
+                (0.0, l, 0.0),
+                (0.0, -l, 0.0),
+                (0.0, 0.0, a),
+                (0.0, 0.0, -a),
+            ]
+            .iter()
+            .all(|&(dx, dy, dt)| f(Pose2::new(p.x + dx, p.y + dy, p.theta + dt)) <= f(p))
+        };
+        let four = MatcherConfig::default();
+        assert_eq!(four.fine_power, 4);
+        let one = MatcherConfig {
+            fine_power: 1,
+            ..four
+        };
+        let mut differ = 0;
+        let mut m4 = None;
+        for _ in 0..20 {
+            let start = Pose2::new(
+                rng.gen_range(-0.1..0.1),
+                rng.gen_range(-0.1..0.1),
+                rng.gen_range(-3.0f64..3.0).to_radians(),
+            );
+            let four_end = hill_climb(&field, start, &noisy, &four);
+            let one_end = hill_climb(&field, start, &noisy, &one);
+            assert!(
+                local_max(&narrowed, four_end.pose, &four),
+                "{:?}",
+                four_end.pose
+            );
+            assert!(local_max(&plain, one_end.pose, &one), "{:?}", one_end.pose);
+            if four_end.pose.between(one_end.pose).translation_norm() > 1e-3 {
+                differ += 1;
+            }
+            m4 = Some(four_end);
+        }
+        assert!(
+            differ > 0,
+            "the two objectives ended alike from every start"
+        );
+        let m4 = m4.unwrap();
+        // Both report the field's own score.
+        assert_eq!(m4.score, plain(m4.pose));
+        assert!(MatcherConfig {
+            fine_power: 3,
+            ..four
         }
         .validate()
         .is_err());

@@ -462,7 +462,18 @@ impl LikelihoodField {
     /// consecutive endpoints mostly fall in the same tile, so the tile is looked up only
     /// when it changes.
     #[inline]
-    pub fn sum_samples(&self, mut points: impl Iterator<Item = (f32, f32)>) -> f32 {
+    pub fn sum_samples(&self, points: impl Iterator<Item = (f32, f32)>) -> f32 {
+        self.sum_mapped_samples(points, |v| v)
+    }
+
+    /// The sum of `f` of [`sample`](Self::sample) over `points`, in order, as
+    /// [`sum_samples`](Self::sum_samples) computes it.
+    #[inline(always)]
+    pub fn sum_mapped_samples(
+        &self,
+        mut points: impl Iterator<Item = (f32, f32)>,
+        f: impl Fn(f32) -> f32,
+    ) -> f32 {
         const CHUNK: usize = 64;
         let mut sum = 0.0f32;
         let mut cache = TileCache::default();
@@ -496,7 +507,7 @@ impl LikelihoodField {
                 values[k] = lerp2(v00, v10, v01, v11, xs[k], ys[k]);
             }
             for &v in &values[..n] {
-                sum += v;
+                sum += f(v);
             }
             if n < CHUNK {
                 break;
@@ -590,6 +601,12 @@ mod tests {
             );
         }
         assert!(f.sum_samples(points.iter().copied()) > 1.0);
+        // A mapped sum is the sum of the mapped samples, in the same order.
+        let mapped: f32 = points.iter().map(|&(x, y)| f.sample(x, y).powi(4)).sum();
+        assert_eq!(
+            f.sum_mapped_samples(points.iter().copied(), |v| v.powi(4)),
+            mapped
+        );
     }
 
     #[test]
