@@ -7,8 +7,9 @@
 //!
 //! Run: `cargo run --release --example scale_probe -- SIM_DIR [OPTIONS]` on a
 //! `gridslam simulate` output (`log.clf.gz`, `truth.tum`). Options:
-//! - `--field-sigma M`, `--hit P`, `--miss P`: the likelihood field's width, the sensor
-//!   model's hit and miss probabilities (defaults: the mapper's);
+//! - `--field-sigma M`, `--fine-power P`, `--hit P`, `--miss P`: the likelihood field's
+//!   width, the power of the field the climb's finest steps use, the sensor model's hit and
+//!   miss probabilities (defaults: the mapper's);
 //! - `--surfaces`: match against a field made only of the occupied cells that have a free
 //!   4-neighbour (the map's surfaces as seen from free space), rebuilt from scratch around
 //!   the robot for every scan (slow, an experiment; the mapper has no such field);
@@ -37,8 +38,8 @@ struct Options {
 
 fn options() -> Result<Options, Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let usage = "usage: scale_probe SIM_DIR [--field-sigma M] [--hit P] [--miss P] [--surfaces] \
-                 [--dump FILE]";
+    let usage = "usage: scale_probe SIM_DIR [--field-sigma M] [--fine-power P] [--hit P] \
+                 [--miss P] [--surfaces] [--dump FILE]";
     let dir = std::path::PathBuf::from(args.next().ok_or(usage)?);
     let mut cfg = MapperConfig::default();
     let (mut surfaces, mut dump) = (false, None);
@@ -46,6 +47,7 @@ fn options() -> Result<Options, Box<dyn std::error::Error>> {
         let mut value = || args.next().ok_or(usage);
         match a.as_str() {
             "--field-sigma" => cfg.field.sigma_m = value()?.parse()?,
+            "--fine-power" => cfg.matcher.fine_power = value()?.parse()?,
             "--hit" => cfg.sensor.hit_probability = value()?.parse()?,
             "--miss" => cfg.sensor.miss_probability = value()?.parse()?,
             "--surfaces" => surfaces = true,

@@ -360,6 +360,15 @@ pub(crate) mod tests {
         (g, hits)
     }
 
+    /// A start within 10 cm and 3° of the true pose (the origin).
+    fn random_start(rng: &mut impl Rng) -> Pose2 {
+        Pose2::new(
+            rng.gen_range(-0.1..0.1),
+            rng.gen_range(-0.1..0.1),
+            rng.gen_range(-3.0f64..3.0).to_radians(),
+        )
+    }
+
     #[test]
     fn matcher_recovers_random_offsets_of_a_few_cells_and_degrees() {
         let (g, hits) = room();
@@ -367,11 +376,7 @@ pub(crate) mod tests {
         let cfg = MatcherConfig::default();
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(42);
         for _ in 0..50 {
-            let start = Pose2::new(
-                rng.gen_range(-0.1..0.1),
-                rng.gen_range(-0.1..0.1),
-                rng.gen_range(-3.0f64..3.0).to_radians(),
-            );
+            let start = random_start(&mut rng);
             let m = hill_climb(&field, start, &hits, &cfg);
             assert!(m.accepted);
             assert!(
@@ -393,11 +398,7 @@ pub(crate) mod tests {
         };
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
         for _ in 0..50 {
-            let start = Pose2::new(
-                rng.gen_range(-0.1..0.1),
-                rng.gen_range(-0.1..0.1),
-                rng.gen_range(-3.0f64..3.0).to_radians(),
-            );
+            let start = random_start(&mut rng);
             let m = hill_climb(&field, start, &hits, &coarse);
             assert!(m.accepted);
             assert!(
@@ -463,11 +464,7 @@ pub(crate) mod tests {
         let mut differ = 0;
         let mut m4 = None;
         for _ in 0..20 {
-            let start = Pose2::new(
-                rng.gen_range(-0.1..0.1),
-                rng.gen_range(-0.1..0.1),
-                rng.gen_range(-3.0f64..3.0).to_radians(),
-            );
+            let start = random_start(&mut rng);
             let four_end = hill_climb(&field, start, &noisy, &four);
             let one_end = hill_climb(&field, start, &noisy, &one);
             assert!(
