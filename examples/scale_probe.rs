@@ -13,6 +13,8 @@
 //! - `--surfaces`: match against a field made only of the occupied cells that have a free
 //!   4-neighbour (the map's surfaces as seen from free space), rebuilt from scratch around
 //!   the robot for every scan (slow, an experiment; the mapper has no such field);
+//! - `--start-turn DEG`, `--start-ahead M`: start each climb this far off the true pose
+//!   (how much of a prediction's error the climb leaves);
 //! - `--dump FILE`: one line per endpoint: scan, world x, y, bearing (deg), heading (deg),
 //!   slope of its score ahead (per metre), its score.
 
@@ -33,16 +35,18 @@ struct Options {
     dir: std::path::PathBuf,
     cfg: MapperConfig,
     surfaces: bool,
+    start_offset: Pose2,
     dump: Option<std::io::BufWriter<std::fs::File>>,
 }
 
 fn options() -> Result<Options, Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let usage = "usage: scale_probe SIM_DIR [--field-sigma M] [--fine-power P] [--hit P] \
-                 [--miss P] [--surfaces] [--dump FILE]";
+                 [--miss P] [--surfaces] [--start-turn DEG] [--start-ahead M] [--dump FILE]";
     let dir = std::path::PathBuf::from(args.next().ok_or(usage)?);
     let mut cfg = MapperConfig::default();
     let (mut surfaces, mut dump) = (false, None);
+    let mut start_offset = Pose2::IDENTITY;
     while let Some(a) = args.next() {
         let mut value = || args.next().ok_or(usage);
         match a.as_str() {
@@ -51,6 +55,8 @@ fn options() -> Result<Options, Box<dyn std::error::Error>> {
             "--hit" => cfg.sensor.hit_probability = value()?.parse()?,
             "--miss" => cfg.sensor.miss_probability = value()?.parse()?,
             "--surfaces" => surfaces = true,
+            "--start-turn" => start_offset.theta = value()?.parse::<f64>()?.to_radians(),
+            "--start-ahead" => start_offset.x = value()?.parse()?,
             "--dump" => dump = Some(std::io::BufWriter::new(std::fs::File::create(value()?)?)),
             _ => return Err(usage.into()),
         }
@@ -60,6 +66,7 @@ fn options() -> Result<Options, Box<dyn std::error::Error>> {
         dir,
         cfg,
         surfaces,
+        start_offset,
         dump,
     })
 }
@@ -69,6 +76,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         dir,
         cfg,
         surfaces,
+        start_offset,
         mut dump,
     } = options()?;
     let (scans, _, _) = read_all(&dir.join("log.clf.gz"), &ReaderOptions::default())?;
@@ -102,7 +110,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             } else {
                 &field
             };
-            let d = pose.between(hill_climb(f, pose, &prepared.hits, &cfg.matcher).pose);
+            let start = pose.compose(start_offset);
+            let d = pose.between(hill_climb(f, start, &prepared.hits, &cfg.matcher).pose);
             ahead += d.x;
             left += d.y;
             turn += d.theta;
