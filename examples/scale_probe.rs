@@ -3,7 +3,7 @@
 //! hill-climbed against it from its true pose before it is inserted. The mean offset of
 //! those climbs along the robot's heading is the bias one step of the filter adds on its
 //! own; the slope of the score ahead at the true pose, split by the beams' bearing, says
-//! which beams pull. The README's "Why maps come out long under range noise" quotes it.
+//! which beams pull. The README's "Why maps came out long under range noise" quotes it.
 //!
 //! Run: `cargo run --release --example scale_probe -- SIM_DIR [OPTIONS]` on a
 //! `gridslam simulate` output (`log.clf.gz`, `truth.tum`). Options:

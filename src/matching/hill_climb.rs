@@ -33,7 +33,7 @@ pub struct MatcherConfig {
     /// field of a Gaussian √`fine_power` times narrower than the field's `sigma_m`, from the
     /// same stored values. The wide field's larger steps find the basin; the narrow one
     /// places the scan, because the wide field's flat top over a wall's occupied cells
-    /// pulls endpoints into the wall, by more the wider it is (README, "Why maps come out
+    /// pulls endpoints into the wall, by more the wider it is (README, "Why maps came out
     /// long under range noise"). The reported score stays the field's own.
     pub fine_power: u32,
 }
