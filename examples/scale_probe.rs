@@ -125,7 +125,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     .iter()
                     .position(|&hi| bearing.abs() < hi)
                     .unwrap_or(0);
-                slopes[c] += slope(&[p]);
+                let s = slope(&[p]);
+                slopes[c] += s;
                 counts[c] += 1;
                 if let Some(out) = dump.as_mut() {
                     let w = pose.transform_point(Point2::new(p[0] as f64, p[1] as f64));
@@ -135,7 +136,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         w.x,
                         w.y,
                         pose.theta.to_degrees(),
-                        slope(&[p]),
+                        s,
                         scan_score(f, pose, &[p])
                     )?;
                 }

@@ -190,11 +190,16 @@ impl Objective {
     };
 
     fn score(self, field: &LikelihoodField, pose: Pose2, hits: &[[f32; 2]]) -> f64 {
-        if self == Objective::PLAIN {
-            return scan_score(field, pose, hits);
-        }
         let t = CellTransform::new(field, pose);
-        let points = hits.iter().step_by(self.stride).map(|&p| t.apply(p));
+        let points = hits.iter().map(|&p| t.apply(p));
+        if self.stride == 1 {
+            self.sum(field, points)
+        } else {
+            self.sum(field, points.step_by(self.stride))
+        }
+    }
+
+    fn sum(self, field: &LikelihoodField, points: impl Iterator<Item = (f32, f32)>) -> f64 {
         (match self.power {
             1 => field.sum_samples(points),
             2 => field.sum_mapped_samples(points, |v| v * v),
@@ -433,12 +438,11 @@ pub(crate) mod tests {
             })
             .collect();
         let narrowed = |pose: Pose2| {
-            let t = CellTransform::new(&field, pose);
-            let fourth = |v: f32| {
-                let q = v * v;
-                q * q
-            };
-            field.sum_mapped_samples(noisy.iter().map(|&p| t.apply(p)), fourth) as f64
+            Objective {
+                stride: 1,
+                power: 4,
+            }
+            .score(&field, pose, &noisy)
         };
         let plain = |pose: Pose2| scan_score(&field, pose, &noisy);
         let local_max = |f: &dyn Fn(Pose2) -> f64, p: Pose2, cfg: &MatcherConfig| {
