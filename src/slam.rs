@@ -67,6 +67,9 @@ pub struct SlamOutput {
     pub check: Option<CheckReport>,
     /// Where the time went.
     pub timings: Timings,
+    /// The angle the filter's map frame was turned by from the odometry frame
+    /// ([`Mapper::frame_rotation_rad`]); `poses`, `processed` and `map` are turned back.
+    pub frame_rotation_rad: f64,
 }
 
 impl SlamOutput {
@@ -307,6 +310,9 @@ pub fn map_log_cancellable(
     })?;
     let stats = mapper.stats().to_vec();
     let odometry_glitches = mapper.odometry_glitches();
+    let frame_rotation_rad = mapper.frame_rotation_rad();
+    // From the filter's frame back to the odometry's, for the outputs.
+    let to_odometry = |p: Pose2| Pose2::new(0.0, 0.0, -frame_rotation_rad).compose(p);
     let best = mapper.into_best().ok_or(SlamError::NoScans)?;
     let processed = best.trajectory.to_vec();
     let odometry = scans.odometry();
@@ -385,7 +391,10 @@ pub fn map_log_cancellable(
                     .iter()
                     .zip(&part)
                     .enumerate()
-                    .map(|(k, (scan, &pose))| (first + k, scan, pose)),
+                    .map(|(k, (scan, &pose))| {
+                        // The last pass renders the map in the odometry's frame.
+                        (first + k, scan, if last { to_odometry(pose) } else { pose })
+                    }),
             )?;
             render_s += t.elapsed().as_secs_f64();
             refined.extend(part);
@@ -399,6 +408,9 @@ pub fn map_log_cancellable(
         }
     }
     drop(grid);
+    for p in poses.iter_mut() {
+        *p = to_odometry(*p);
+    }
     timings.refine_s = t1.elapsed().as_secs_f64() - render_s;
     let t2 = Instant::now();
     let map = match map {
@@ -436,10 +448,14 @@ pub fn map_log_cancellable(
         check,
         timings,
         poses,
-        processed,
+        processed: processed
+            .into_iter()
+            .map(|(i, p)| (i, to_odometry(p)))
+            .collect(),
         backend,
         stats,
         map,
         odometry_glitches,
+        frame_rotation_rad,
     })
 }

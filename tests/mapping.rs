@@ -690,3 +690,42 @@ fn the_narrowed_finest_steps_map_the_1_km_loop_at_its_true_length() {
     assert!(wide.scale < 0.9995, "the field alone: scale {}", wide.scale);
     assert!(wide.rmse_m > 3.0 * narrowed.rmse_m);
 }
+
+#[test]
+fn walls_at_an_angle_to_the_grid_map_as_well_as_walls_along_it() {
+    // The 1 km loop with its odometry frame turned by 20°: the same building and scans,
+    // its walls at 20° to the grid. The grid draws such walls as staircases and the
+    // matcher drifts on them; the filter maps in the frame turned back onto the walls
+    // (README, "Walls at an angle to the grid"). Filter alone, seed 0.
+    let mut b = bundled("long_loop");
+    let turn = 20f64.to_radians();
+    for s in &mut b.scans {
+        s.odometry = Pose2::new(0.0, 0.0, turn).compose(s.odometry);
+    }
+    let mut cfg = MapperConfig::default();
+    cfg.backend.enabled = false;
+    let (out, aligned) = map_bundled(&b, &cfg);
+    let (_, as_is) = map_bundled(
+        &b,
+        &MapperConfig {
+            align_to_walls: false,
+            ..cfg.clone()
+        },
+    );
+    eprintln!(
+        "long loop turned by 20°: ATE {aligned:.4} m in the frame turned by {:.3}°, \
+         {as_is:.4} m in the odometry's",
+        out.frame_rotation_rad.to_degrees()
+    );
+    assert!(aligned < 0.03, "ATE {aligned} m");
+    assert!(as_is > 0.3, "without the turn: ATE {as_is} m");
+    assert!((out.frame_rotation_rad + turn).abs() < 0.2f64.to_radians());
+    // The outputs are in the odometry's frame: the first pose is where the odometry
+    // starts.
+    let (first, odometry) = (out.poses[0], b.scans[0].odometry);
+    assert!(
+        first.between(odometry).translation_norm() < 0.03,
+        "{first:?}"
+    );
+    assert!(first.between(odometry).theta.abs() < 0.2f64.to_radians());
+}

@@ -26,6 +26,10 @@ pub struct FilterFlags {
     /// particle's noise-free prediction outweighs N to 1 (default: take the latter).
     #[arg(long)]
     pub no_climb_restart: bool,
+    /// Map in the odometry frame as it is, not turned to put the first scan's walls
+    /// along the grid (default: turned, and the outputs turned back).
+    #[arg(long)]
+    pub no_align: bool,
     /// Resample when Neff < this × particles [GMapping: resampleThreshold] (default 0.5).
     #[arg(long, value_name = "FRACTION")]
     pub resample_threshold: Option<f64>,
@@ -387,6 +391,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("angular_update_rad", "--angular-update"),
     ("resample_threshold", "--resample-threshold"),
     ("restart_stuck_climbs", "--no-climb-restart"),
+    ("align_to_walls", "--no-align"),
     ("ogain", "--ogain"),
     ("motion.srr", "--srr"),
     ("motion.srt", "--srt"),
@@ -492,6 +497,9 @@ impl FilterFlags {
         set!(self.resample_threshold, cfg.resample_threshold);
         if self.no_climb_restart {
             cfg.restart_stuck_climbs = false;
+        }
+        if self.no_align {
+            cfg.align_to_walls = false;
         }
         set!(self.max_usable_range, cfg.max_usable_range_m);
         set!(self.srr, cfg.motion.srr);

@@ -76,6 +76,9 @@ struct RunStats<'a> {
     wide_taken: usize,
     odometry_overrides: usize,
     odometry_glitches: usize,
+    /// The angle the filter's map frame was turned by from the odometry's, degrees
+    /// (`align_to_walls`); the outputs are in the odometry's frame.
+    map_rotation_deg: f64,
     particles: usize,
     seed: u64,
     threads: usize,
@@ -237,6 +240,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
             .filter(|s| s.wide.beyond_motion_3_sigma)
             .count(),
         odometry_glitches: output.odometry_glitches,
+        map_rotation_deg: output.frame_rotation_rad.to_degrees(),
         particles: cfg.particles,
         seed: cfg.seed,
         threads: rayon::current_num_threads(),

@@ -42,6 +42,9 @@ pub struct MapperConfig {
     /// prediction, and takes that end when the first one's smoothed weight would be below
     /// 1/N of it (log-likelihood gap over `ogain · N · ln N`).
     pub restart_stuck_climbs: bool,
+    /// Map in the odometry frame turned so that the walls of the first scan run along the
+    /// grid's axes (see `filter::axis_alignment`); the outputs are turned back.
+    pub align_to_walls: bool,
     /// The proposal the particles' poses are drawn from: `gmapping` (the matcher's mode)
     /// or `gaussian` (the paper's Gaussian around it).
     pub proposal: ProposalKind,
@@ -109,6 +112,7 @@ impl Default for MapperConfig {
             ogain: 3.0,
             max_odometry_step_m: 5.0,
             restart_stuck_climbs: true,
+            align_to_walls: true,
             motion: MotionModelConfig::default(),
             matcher: MatcherConfig::default(),
             field: FieldConfig::default(),

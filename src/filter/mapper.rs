@@ -2,6 +2,7 @@
 //! Burgard, "Improved Techniques for Grid Mapping with Rao-Blackwellized Particle
 //! Filters", IEEE T-RO 23(1), 2007 — cited below as G07).
 
+use super::alignment::frame_turn;
 use super::config::{ConfigError, MapperConfig};
 use super::gaussian_proposal::{self, ProposalKind};
 use super::motion_model::{MotionModelConfig, MotionPrior};
@@ -9,7 +10,7 @@ use super::particle::Particle;
 use super::resampling::{low_variance_resample, neff, normalized_weights};
 use super::trajectory::Trajectory;
 use super::wide_search::{WideOutcome, WideSearch};
-use crate::geometry::Pose2;
+use crate::geometry::{Point2, Pose2};
 use crate::grid::{GridError, GridGeometry, InsertScratch, TiledGrid, WorldBeam};
 use crate::log::Scan;
 use crate::matching::{
@@ -137,6 +138,8 @@ pub struct Mapper {
     stats: Vec<StepStats>,
     odometry_glitches: usize,
     wide: WideSearch,
+    /// The map frame is the odometry frame turned by this angle (`align_to_walls`).
+    frame_rotation_rad: f64,
 }
 
 /// The random stream of particle `slot` at scan `step`, derived from the seed alone, so
@@ -234,7 +237,16 @@ impl Mapper {
             stats: Vec::new(),
             odometry_glitches: 0,
             wide: WideSearch::default(),
+            frame_rotation_rad: 0.0,
         })
+    }
+
+    /// The angle the map frame is turned by from the odometry frame (counter-clockwise,
+    /// about the odometry's origin): a pose `p` of the map frame is `Pose2::new(0, 0,
+    /// −angle) ∘ p` in the odometry's. Fixed at the first scan; 0 without
+    /// `align_to_walls`.
+    pub fn frame_rotation_rad(&self) -> f64 {
+        self.frame_rotation_rad
     }
 
     /// The configuration.
@@ -339,8 +351,13 @@ impl Mapper {
             self.cfg.max_usable_range_m,
             self.cfg.matcher.beam_skip,
         );
-        let pose = scan.odometry;
         let mut beams = Vec::new();
+        if self.cfg.align_to_walls {
+            prepared.world_beams(scan.odometry, &mut beams);
+            let ends: Vec<Point2> = beams.iter().filter(|b| b.hit).map(|b| b.end).collect();
+            self.frame_rotation_rad = frame_turn(&ends, self.cfg.resolution_m);
+        }
+        let pose = Pose2::new(0.0, 0.0, self.frame_rotation_rad).compose(scan.odometry);
         let origin = prepared.world_beams(pose, &mut beams);
         let scratch = &mut self.scratch[0];
         grid.insert_scan(origin, &beams, scratch)

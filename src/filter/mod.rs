@@ -1,6 +1,7 @@
 //! The Rao-Blackwellized particle filter: motion model, particles, resampling and the
 //! per-scan step.
 
+mod alignment;
 mod config;
 mod gaussian_proposal;
 mod mapper;
@@ -10,6 +11,7 @@ mod resampling;
 mod trajectory;
 mod wide_search;
 
+pub use alignment::{axis_alignment, frame_turn, MIN_TURN_RAD};
 pub use config::{ConfigError, MapperConfig, RefineConfig};
 pub use gaussian_proposal::{GaussianConfig, GaussianProposal, GaussianSampling, ProposalKind};
 pub use mapper::{Mapper, MapperError, StepStats};
