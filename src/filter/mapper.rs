@@ -423,6 +423,7 @@ impl Mapper {
         let mut wide = self.wide.run(
             &cfg.wide,
             &cfg.matcher,
+            &cfg.motion,
             &best.field,
             &best.grid,
             best_prediction,

@@ -43,6 +43,7 @@
 //! processed scan, not one per particle): the odometry's error is the same for all
 //! particles, and their local matches absorb their differences.
 
+use super::motion_model::{MotionModelConfig, MOTION_SIGMA_FLOOR};
 use crate::geometry::Pose2;
 use crate::grid::TiledGrid;
 use crate::matching::{
@@ -214,6 +215,11 @@ pub struct WideOutcome {
     /// Whether the applied correction exceeds 3 standard deviations of the motion model
     /// for the odometry step in some component: the scans overrode the odometry.
     pub beyond_motion_3_sigma: bool,
+    /// Whether the wide match lies where one of the odometry's usual failures (the step
+    /// reversed, not driven or driven twice) puts the robot, within the motion model's
+    /// 3σ of it: the correction is then held to `trigger_ratio` of the recent median, not
+    /// `accept_ratio`.
+    pub explained: bool,
 }
 
 /// The wide search's state over a run: the recent agreements the trigger compares with.
@@ -232,6 +238,7 @@ impl WideSearch {
         &mut self,
         cfg: &WideSearchConfig,
         matcher: &MatcherConfig,
+        motion: &MotionModelConfig,
         field: &LikelihoodField,
         grid: &TiledGrid,
         predicted: Pose2,
@@ -337,9 +344,28 @@ impl WideSearch {
             Some((_, probe_gain)) if out.probe_found => probe_gain,
             _ => cfg.min_gain,
         };
+        // A wide match where the odometry's own failure puts the robot needs less from
+        // the map: the odometry says how it went wrong, and the match says where that
+        // left the robot. FR079 backs up while logging forward motion; there the right
+        // match (2 m back, no rival, agreement 0.91 where the local match has 0.56)
+        // missed `accept_ratio` on some seeds by a few thousandths and the map folded
+        // ("FR079 over many seeds" in the README). False corrections the ratio refuses
+        // (ACES: sideways, 0.5 m) are not where a failure of the step puts the robot.
+        let (sx, sy, st) = motion.sigmas(step);
+        let [fx, fy, ft] = MOTION_SIGMA_FLOOR;
+        let (sx, sy, st) = (sx.max(fx), sy.max(fy), st.max(ft));
+        out.explained = odometry_failures(predicted, step).any(|f| {
+            let d = f.between(wide.pose);
+            d.x.abs() <= 3.0 * sx && d.y.abs() <= 3.0 * sy && d.theta.abs() <= 3.0 * st
+        });
+        let ratio = if out.explained {
+            cfg.trigger_ratio
+        } else {
+            cfg.accept_ratio
+        };
         out.applied = rival.is_none()
             && wide_agreement > local_agreement + gain
-            && wide_agreement >= cfg.accept_ratio * typical
+            && wide_agreement >= ratio * typical
             && wide_overlap >= 0.5 * local_overlap;
         if out.applied {
             // The corrected scan is the new normal, not the poor one.
@@ -438,6 +464,7 @@ mod tests {
         WideSearch::default().run(
             &always(),
             &MatcherConfig::default(),
+            &MotionModelConfig::default(),
             field,
             grid,
             predicted,
@@ -488,6 +515,7 @@ mod tests {
             let out = search.run(
                 &WideSearchConfig::default(),
                 &MatcherConfig::default(),
+                &MotionModelConfig::default(),
                 &field,
                 &grid,
                 predicted,
@@ -499,6 +527,53 @@ mod tests {
         }
         // That auto does search, and takes the match, where the hill climb fails is
         // pinned end to end on maps/faults (tests/mapping.rs).
+    }
+
+    #[test]
+    fn a_match_where_the_odometry_reversed_needs_less_agreement_than_one_it_cannot_explain() {
+        let (grid, hits) = observed_room();
+        let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
+        // The robot backed up 0.7 m while turning by 0.4 rad, from `last` to the origin,
+        // and the odometry logged the same turn with 0.7 m forward.
+        let step = Pose2::new(0.7, 0.0, 0.4);
+        let last = Pose2::new(-0.7, 0.0, 0.4).inverse();
+        let predicted = last.compose(step);
+        let wide = search_once(&field, &grid, predicted, &hits)
+            .wide_agreement
+            .expect("the search ran");
+        // This log's scans usually agree better: the match reaches 0.9 of the usual,
+        // above `trigger_ratio` (0.8) and below `accept_ratio` (0.95).
+        let cfg = WideSearchConfig::default();
+        let run = |step: Pose2| {
+            let mut search = WideSearch {
+                recent: std::iter::repeat_n(wide / 0.9, cfg.history).collect(),
+            };
+            search.run(
+                &cfg,
+                &MatcherConfig::default(),
+                &MotionModelConfig::default(),
+                &field,
+                &grid,
+                predicted,
+                step,
+                &hits,
+                0.7,
+            )
+        };
+        let reversed = run(step);
+        assert!(
+            reversed.ran && reversed.explained && reversed.applied,
+            "{reversed:?}"
+        );
+        let found = predicted.compose(reversed.correction.expect("a correction"));
+        assert!(found.translation_norm() < 0.03, "{found:?}");
+        // The same match where the odometry logged no motion: no failure of that step
+        // puts the robot there, and the match must reach `accept_ratio`.
+        let unexplained = run(Pose2::IDENTITY);
+        assert!(
+            unexplained.ran && !unexplained.explained && !unexplained.applied,
+            "{unexplained:?}"
+        );
     }
 
     /// A plain corridor 2 m wide and 30 m long, observed from the origin; the scan sees
