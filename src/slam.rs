@@ -68,7 +68,8 @@ pub struct SlamOutput {
     /// Where the time went.
     pub timings: Timings,
     /// The angle the filter's map frame was turned by from the odometry frame
-    /// ([`Mapper::frame_rotation_rad`]); `poses`, `processed` and `map` are turned back.
+    /// ([`Mapper::frame_rotation_rad`]); `poses`, `processed` and `map` are turned back,
+    /// the back end's own `processed` poses (in `backend`) stay in the filter's frame.
     pub frame_rotation_rad: f64,
 }
 
