@@ -338,8 +338,9 @@ impl Mapper {
         self.update(k, scan, path_m, step_since).map(Some)
     }
 
-    /// The first scan: every particle starts at its odometry pose with the scan inserted.
-    /// One map is built and shared by all particles.
+    /// The first scan: every particle starts at its odometry pose (in the map frame: the
+    /// odometry frame turned by [`Mapper::frame_rotation_rad`], found here) with the scan
+    /// inserted. One map is built and shared by all particles.
     fn initialise(&mut self, k: usize, scan: &Scan) -> Result<StepStats, MapperError> {
         let t0 = Instant::now();
         let geometry = GridGeometry::new(self.cfg.resolution_m)
