@@ -126,11 +126,8 @@ pub fn jumps(
     for k in 1..poses.len().min(odometry.len()) {
         let step = odometry[k - 1].between(odometry[k]);
         let d = step.between(poses[k - 1].between(poses[k]));
-        let (sx, sy, st) = motion.sigmas(step);
-        // The motion model's own floors, so that a step without motion has some.
-        let [fx, fy, ft] = crate::filter::MOTION_SIGMA_FLOOR;
-        let (sx, sy, st) = (sx.max(fx), sy.max(fy), st.max(ft));
-        out[k] = d.x.abs() > 3.0 * sx || d.y.abs() > 3.0 * sy || d.theta.abs() > 3.0 * st;
+        // With the motion model's own floors, so that a step without motion has some.
+        out[k] = !motion.within_sigmas(step, d, 3.0);
     }
     out
 }

@@ -87,15 +87,20 @@ pub fn axis_alignment(points: &[Point2], cell_m: f64) -> Option<f64> {
 /// Sum of the squared counts of `points`, turned by `angle`, per column and per row of
 /// cells of `cell_m`.
 fn sharpness(points: &[Point2], angle: f64, cell_m: f64) -> f64 {
-    let (s, c) = angle.sin_cos();
     let inv = 1.0 / cell_m;
-    let mut cols: Vec<i64> = Vec::with_capacity(points.len());
-    let mut rows: Vec<i64> = Vec::with_capacity(points.len());
-    for p in points {
-        cols.push(((c * p.x - s * p.y) * inv).floor() as i64);
-        rows.push(((s * p.x + c * p.y) * inv).floor() as i64);
-    }
+    let cell = |v: f64| (v * inv).floor() as i64;
+    let (mut cols, mut rows): (Vec<i64>, Vec<i64>) = turned(points, angle)
+        .map(|(x, y)| (cell(x), cell(y)))
+        .unzip();
     squared_run_counts(&mut cols) + squared_run_counts(&mut rows)
+}
+
+/// `points` turned by `angle` (counter-clockwise about the origin), as `(x, y)`.
+fn turned(points: &[Point2], angle: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
+    let (s, c) = angle.sin_cos();
+    points
+        .iter()
+        .map(move |p| (c * p.x - s * p.y, s * p.x + c * p.y))
 }
 
 /// Columns or rows of cells (after turning by `angle`) holding at least this many
@@ -114,11 +119,7 @@ const WALL_GATE_M: f64 = 0.03;
 /// each weighted by the inverse variance of its slope (`n · var` of the coordinate along
 /// the wall): one wall fitted through a recess does not move it.
 fn line_fit_correction(points: &[Point2], angle: f64, cell_m: f64) -> f64 {
-    let (s, c) = angle.sin_cos();
-    let turned: Vec<(f64, f64)> = points
-        .iter()
-        .map(|p| (c * p.x - s * p.y, s * p.x + c * p.y))
-        .collect();
+    let turned: Vec<(f64, f64)> = turned(points, angle).collect();
     // (angle, weight) of every wall.
     let mut walls: Vec<(f64, f64)> = Vec::new();
     // Walls along y: across = x, along = y; a slope m turns the wall by −atan(m), so the
@@ -230,10 +231,7 @@ mod tests {
             pts.push(Point2::new(-3.0, y));
             pts.push(Point2::new(3.0, y));
         }
-        let (s, c) = turn.sin_cos();
-        pts.iter()
-            .map(|p| Point2::new(c * p.x - s * p.y, s * p.x + c * p.y))
-            .collect()
+        turned(&pts, turn).map(|(x, y)| Point2::new(x, y)).collect()
     }
 
     #[test]

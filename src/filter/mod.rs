@@ -15,7 +15,6 @@ pub use alignment::{axis_alignment, frame_turn, MIN_TURN_RAD};
 pub use config::{ConfigError, MapperConfig, RefineConfig};
 pub use gaussian_proposal::{GaussianConfig, GaussianProposal, GaussianSampling, ProposalKind};
 pub use mapper::{Mapper, MapperError, StepStats};
-pub(crate) use motion_model::MOTION_SIGMA_FLOOR;
 pub use motion_model::{MotionModelConfig, MotionPrior};
 pub use particle::Particle;
 pub use resampling::{low_variance_resample, neff, normalized_weights};

@@ -73,6 +73,17 @@ impl MotionModelConfig {
         )
     }
 
+    /// Whether `d`, how far a pose lies from where the odometry step `step` puts the
+    /// robot (in that pose's frame), is within `k` standard deviations of the step in each
+    /// of x, y and θ, the deviations floored as the density floors them.
+    pub fn within_sigmas(&self, step: Pose2, d: Pose2, k: f64) -> bool {
+        let (sx, sy, st) = self.sigmas(step);
+        let [fx, fy, ft] = MOTION_SIGMA_FLOOR;
+        d.x.abs() <= k * sx.max(fx)
+            && d.y.abs() <= k * sy.max(fy)
+            && d.theta.abs() <= k * st.max(ft)
+    }
+
     /// A sample of the pose after the odometry step `d` from `pose`.
     pub fn sample<R: Rng + ?Sized>(&self, pose: Pose2, d: Pose2, rng: &mut R) -> Pose2 {
         let (sx, sy, st) = self.sigmas(d);

@@ -43,7 +43,7 @@
 //! processed scan, not one per particle): the odometry's error is the same for all
 //! particles, and their local matches absorb their differences.
 
-use super::motion_model::{MotionModelConfig, MOTION_SIGMA_FLOOR};
+use super::motion_model::MotionModelConfig;
 use crate::geometry::Pose2;
 use crate::grid::TiledGrid;
 use crate::matching::{
@@ -351,13 +351,8 @@ impl WideSearch {
         // missed `accept_ratio` on some seeds by a few thousandths and the map folded
         // ("FR079 over many seeds" in the README). False corrections the ratio refuses
         // (ACES: sideways, 0.5 m) are not where a failure of the step puts the robot.
-        let (sx, sy, st) = motion.sigmas(step);
-        let [fx, fy, ft] = MOTION_SIGMA_FLOOR;
-        let (sx, sy, st) = (sx.max(fx), sy.max(fy), st.max(ft));
-        out.explained = odometry_failures(predicted, step).any(|f| {
-            let d = f.between(wide.pose);
-            d.x.abs() <= 3.0 * sx && d.y.abs() <= 3.0 * sy && d.theta.abs() <= 3.0 * st
-        });
+        out.explained = odometry_failures(predicted, step)
+            .any(|f| motion.within_sigmas(step, f.between(wide.pose), 3.0));
         let ratio = if out.explained {
             cfg.trigger_ratio
         } else {
