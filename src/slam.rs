@@ -5,7 +5,7 @@
 use crate::backend::{close_loops, BackendError, BackendOutput, SensorSettings};
 use crate::check::{check_map, CheckError, CheckReport, ScanChecker};
 use crate::export::StampedPose;
-use crate::filter::{Mapper, MapperConfig, MapperError, StepStats};
+use crate::filter::{Mapper, MapperConfig, MapperError, OdometryBiasEstimate, StepStats};
 use crate::geometry::{wrap_angle, Pose2};
 use crate::grid::TiledGrid;
 use crate::log::{LogError, Scan, Scans};
@@ -71,6 +71,9 @@ pub struct SlamOutput {
     /// ([`Mapper::frame_rotation_rad`]); `poses`, `processed` and `map` are turned back,
     /// the back end's own `processed` poses (in `backend`) stay in the filter's frame.
     pub frame_rotation_rad: f64,
+    /// The odometry's systematic error the filter learnt by the end of the log
+    /// ([`Mapper::odometry_bias`]).
+    pub odometry_bias: OdometryBiasEstimate,
 }
 
 impl SlamOutput {
@@ -312,6 +315,7 @@ pub fn map_log_cancellable(
     let stats = mapper.stats().to_vec();
     let odometry_glitches = mapper.odometry_glitches();
     let frame_rotation_rad = mapper.frame_rotation_rad();
+    let odometry_bias = mapper.odometry_bias();
     // From the filter's frame back to the odometry's, for the outputs.
     let to_odometry = |p: Pose2| Pose2::new(0.0, 0.0, -frame_rotation_rad).compose(p);
     let best = mapper.into_best().ok_or(SlamError::NoScans)?;
@@ -458,5 +462,6 @@ pub fn map_log_cancellable(
         map,
         odometry_glitches,
         frame_rotation_rad,
+        odometry_bias,
     })
 }

@@ -644,12 +644,22 @@ fn a_climb_stuck_far_from_the_prediction_restarts_there_and_the_long_loop_does_n
     let restarts: usize = out.stats.iter().map(|s| s.climb_restarts).sum();
     let climbs = out.stats.len() * cfg.particles;
     cfg.restart_stuck_climbs = false;
+    // The worst of those climbs end scoring below `blind_score`, and a blind particle
+    // moves by its noise-free prediction too (README, "Scans that see nothing"): alone,
+    // that also removes the particle that took over. Without either it diverges.
+    let (_, blind_only) = map_bundled(&b, &cfg);
+    cfg.matcher.blind_score = 0.0;
     let (_, without) = map_bundled(&b, &cfg);
     eprintln!(
         "long loop, seed 0: ATE {with:.3} m with restarts ({restarts} of {climbs} climbs), \
-         {without:.3} m without"
+         {blind_only:.3} m with blind climbs alone put at the prediction, {without:.3} m \
+         with neither"
     );
     assert!(with < 0.3, "ATE {with} m with the restarts");
+    assert!(
+        blind_only < 0.3,
+        "ATE {blind_only} m with the blind rule alone"
+    );
     assert!(
         without > 1.0,
         "seed 0 no longer diverges without them ({without} m)"

@@ -60,6 +60,10 @@ pub struct FilterFlags {
     /// Matches scoring below this keep the odometry pose [GMapping: minimumScore] (default 0).
     #[arg(long)]
     pub minimum_score: Option<f64>,
+    /// A match scoring below this is blind: the particle moves by its noise-free odometry
+    /// step, and the wide search takes no such match; 0 turns it off (default 10).
+    #[arg(long, value_name = "SCORE")]
+    pub blind_score: Option<f64>,
     /// Weight smoothing [GMapping: ogain] (default 3).
     #[arg(long)]
     pub ogain: Option<f64>,
@@ -401,6 +405,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("matcher.angular_step_rad", "--astep"),
     ("matcher.iterations", "--iterations"),
     ("matcher.minimum_score", "--minimum-score"),
+    ("matcher.blind_score", "--blind-score"),
     ("matcher.beam_skip", "--beam-skip"),
     ("matcher.coarse_beam_stride", "--coarse-beam-stride"),
     ("matcher.fine_levels", "--fine-levels"),
@@ -510,6 +515,7 @@ impl FilterFlags {
         set!(self.astep, cfg.matcher.angular_step_rad);
         set!(self.iterations, cfg.matcher.iterations);
         set!(self.minimum_score, cfg.matcher.minimum_score);
+        set!(self.blind_score, cfg.matcher.blind_score);
         set!(self.ogain, cfg.ogain);
         set!(self.beam_skip, cfg.matcher.beam_skip);
         set!(self.coarse_beam_stride, cfg.matcher.coarse_beam_stride);

@@ -79,6 +79,11 @@ struct RunStats<'a> {
     /// The angle the filter's map frame was turned by from the odometry's, degrees
     /// (`align_to_walls`); the outputs are in the odometry's frame.
     map_rotation_deg: f64,
+    /// Processed scans where some particle's match was blind (`matcher.blind_score`) and
+    /// it dead-reckoned.
+    blind_scans: usize,
+    /// The odometry's systematic error learnt from the sharp scans' corrections.
+    odometry_bias: gridslam::filter::OdometryBiasEstimate,
     particles: usize,
     seed: u64,
     threads: usize,
@@ -241,6 +246,12 @@ pub fn run(args: &MapArgs) -> Result<()> {
             .count(),
         odometry_glitches: output.odometry_glitches,
         map_rotation_deg: output.frame_rotation_rad.to_degrees(),
+        blind_scans: output
+            .stats
+            .iter()
+            .filter(|s| s.blind_particles > 0)
+            .count(),
+        odometry_bias: output.odometry_bias,
         particles: cfg.particles,
         seed: cfg.seed,
         threads: rayon::current_num_threads(),

@@ -6,6 +6,7 @@ use super::alignment::frame_turn;
 use super::config::{ConfigError, MapperConfig};
 use super::gaussian_proposal::{self, ProposalKind};
 use super::motion_model::{MotionModelConfig, MotionPrior};
+use super::odometry_bias::{OdometryBias, OdometryBiasEstimate};
 use super::particle::Particle;
 use super::resampling::{low_variance_resample, neff, normalized_weights};
 use super::trajectory::Trajectory;
@@ -88,6 +89,9 @@ pub struct StepStats {
     /// prediction and that took the end of a second climb from it, the first being dead
     /// weight (`restart_stuck_climbs`).
     pub climb_restarts: usize,
+    /// Particles whose match scored below `blind_score` and that moved by their
+    /// noise-free odometry step (the scan told them nothing).
+    pub blind_particles: usize,
     /// Bytes held by all particles' maps and fields together, each shared tile counted
     /// once; measured every `MAP_BYTES_EVERY` processed scans (it walks every tile).
     pub map_bytes: Option<u64>,
@@ -115,6 +119,9 @@ struct StepResult {
     accepted: bool,
     evaluations: u32,
     restarted: bool,
+    blind: bool,
+    /// The matched pose seen from the noise-free prediction, unless blind.
+    delta: Option<Pose2>,
     sigmas: Option<[f64; 3]>,
 }
 
@@ -140,6 +147,9 @@ pub struct Mapper {
     wide: WideSearch,
     /// The map frame is the odometry frame turned by this angle (`align_to_walls`).
     frame_rotation_rad: f64,
+    /// The odometry's systematic error, from the corrections of sharp scans; blind
+    /// particles dead-reckon with it.
+    odometry_bias: OdometryBias,
 }
 
 /// The random stream of particle `slot` at scan `step`, derived from the seed alone, so
@@ -238,7 +248,14 @@ impl Mapper {
             odometry_glitches: 0,
             wide: WideSearch::default(),
             frame_rotation_rad: 0.0,
+            odometry_bias: OdometryBias::default(),
         })
+    }
+
+    /// The odometry's systematic error as learnt so far from the corrections of sharp
+    /// scans (what blind particles dead-reckon with).
+    pub fn odometry_bias(&self) -> OdometryBiasEstimate {
+        self.odometry_bias.estimate()
     }
 
     /// The angle the map frame is turned by from the odometry frame (counter-clockwise,
@@ -388,6 +405,7 @@ impl Mapper {
             accepted_share: 0.0,
             mean_evaluations: 0.0,
             climb_restarts: 0,
+            blind_particles: 0,
             map_bytes: Some(self.map_bytes()),
             time_s: t0.elapsed().as_secs_f64(),
             wide: WideOutcome::default(),
@@ -456,6 +474,7 @@ impl Mapper {
             }
         }
         let seed = cfg.seed;
+        let bias = self.odometry_bias.estimate();
         let weighting = DeadEnd {
             smoothing: cfg.ogain * n as f64,
             particles: n,
@@ -486,7 +505,23 @@ impl Mapper {
                             weighting,
                         );
                     }
+                    // A scan that fits nowhere near the sample says nothing about where
+                    // the particle is; its motion noise would then only spread the cloud,
+                    // and the lineage kept later would carry a random heading. Blind, it
+                    // moves by its odometry step (Thrun et al., Probabilistic Robotics,
+                    // ch. 5: the prediction's mean is the best estimate without a
+                    // measurement).
+                    let blind = m.score < cfg.matcher.blind_score;
+                    let prediction = prev.compose(step);
+                    let delta = (!blind).then(|| prediction.between(m.pose));
+                    if blind {
+                        m.pose = prediction.compose(bias.correction(step));
+                    }
                     let (pose, l, sigmas) = match cfg.proposal {
+                        _ if blind => {
+                            let l = scan_log_likelihood(&p.field, m.pose, &prepared.hits, floor);
+                            (m.pose, l, None)
+                        }
                         // GMapping: the mode, weighted by the likelihood there:
                         // w_t = w_{t-1} · p(z_t | m, x_t) (G07 eq. (4), GMapping's form).
                         ProposalKind::Gmapping => {
@@ -526,6 +561,8 @@ impl Mapper {
                         accepted: m.accepted,
                         evaluations: m.evaluations,
                         restarted,
+                        blind,
+                        delta,
                         sigmas,
                     })
                 },
@@ -535,6 +572,8 @@ impl Mapper {
         let mut accepted = 0usize;
         let mut evaluations = 0u64;
         let mut climb_restarts = 0usize;
+        let mut blind_particles = 0usize;
+        let mut deltas = Vec::with_capacity(n);
         let mut sigma_sum = [0.0f64; 3];
         for r in results {
             let r = r.map_err(|source| MapperError::Grid {
@@ -546,6 +585,8 @@ impl Mapper {
             accepted += r.accepted as usize;
             evaluations += r.evaluations as u64;
             climb_restarts += r.restarted as usize;
+            blind_particles += r.blind as usize;
+            deltas.push(r.delta);
             if let Some(s) = r.sigmas {
                 for (a, b) in sigma_sum.iter_mut().zip(s) {
                     *a += b;
@@ -560,6 +601,14 @@ impl Mapper {
         let w = normalized_weights(&logw, cfg.ogain);
         let neff_value = neff(&w);
         let best_weight = w.iter().cloned().fold(0.0, f64::max);
+        // The best particle's correction measures the odometry's drift, unless the wide
+        // search moved it (its step is then not the odometry's).
+        if !wide.applied {
+            let best = (0..n).max_by(|&a, &b| w[a].total_cmp(&w[b]));
+            if let Some(d) = best.and_then(|i| deltas[i]) {
+                self.odometry_bias.observe(&cfg.motion, step_since, d);
+            }
+        }
         let resampled = neff_value < cfg.resample_threshold * n as f64;
         if resampled {
             let u0: f64 = stream(cfg.seed, k, n).gen();
@@ -596,6 +645,7 @@ impl Mapper {
             accepted_share: accepted as f64 / n as f64,
             mean_evaluations: evaluations as f64 / n as f64,
             climb_restarts,
+            blind_particles,
             map_bytes,
             time_s: t0.elapsed().as_secs_f64(),
             wide,
@@ -703,6 +753,50 @@ mod tests {
             })
             .collect();
         Scan::test_flaser(ranges, odometry, i as f64)
+    }
+
+    #[test]
+    fn a_scan_that_sees_nothing_moves_every_particle_by_its_odometry_step_not_its_sample() {
+        // No return on any beam: open ground beyond the laser's reach.
+        let nothing = |i: usize, x: f64| {
+            Scan::test_flaser(vec![81.83; 180], Pose2::new(x, 0.0, 0.0), i as f64)
+        };
+        for blind_score in [10.0, 0.0] {
+            let mut m = Mapper::new(MapperConfig {
+                particles: 10,
+                matcher: crate::matching::MatcherConfig {
+                    blind_score,
+                    ..Default::default()
+                },
+                ..Default::default()
+            })
+            .unwrap();
+            for i in 0..4 {
+                m.process(&corridor_scan(i, Pose2::new(i as f64, 0.0, 0.0)))
+                    .unwrap();
+            }
+            let s = m.process(&nothing(4, 4.0)).unwrap().unwrap();
+            // Each particle's step from its previous processed pose, against the
+            // odometry's 1 m straight ahead (no drift learnt yet: under 20 m driven).
+            let off: Vec<f64> = m
+                .particles()
+                .iter()
+                .map(|p| {
+                    let t = p.trajectory.to_vec();
+                    let (prev, now) = (t[t.len() - 2].1, t[t.len() - 1].1);
+                    let d = prev.compose(Pose2::new(1.0, 0.0, 0.0)).between(now);
+                    d.translation_norm() + d.theta.abs()
+                })
+                .collect();
+            if blind_score > 0.0 {
+                assert_eq!(s.blind_particles, 10);
+                assert!(off.iter().all(|&e| e < 1e-9), "{off:?}");
+            } else {
+                // GMapping's way: the motion samples stand, each off by its noise.
+                assert_eq!(s.blind_particles, 0);
+                assert!(off.iter().all(|&e| e > 1e-4), "{off:?}");
+            }
+        }
     }
 
     #[test]

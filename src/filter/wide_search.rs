@@ -358,7 +358,10 @@ impl WideSearch {
         } else {
             cfg.accept_ratio
         };
+        // The agreement is a mean over the endpoints in observed cells; over a handful
+        // of them (a scan in open space) it is high by chance.
         out.applied = rival.is_none()
+            && wide.score >= matcher.blind_score
             && wide_agreement > local_agreement + gain
             && wide_agreement >= ratio * typical
             && wide_overlap >= 0.5 * local_overlap;

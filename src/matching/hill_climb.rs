@@ -19,6 +19,11 @@ pub struct MatcherConfig {
     /// A match scoring below this keeps the motion-model pose (GMapping `minimumScore`);
     /// the score is the sum over matched beams of the field value, at most the beam count.
     pub minimum_score: f64,
+    /// A match scoring below this is blind: the scan fits nowhere near the start, so it
+    /// says nothing about the pose (fewer beams' worth of fit than this, the score being
+    /// at most 1 per beam). A blind particle moves by its noise-free odometry step instead
+    /// of its motion sample, and the wide search takes no blind match. 0 turns it off.
+    pub blind_score: f64,
     /// Log-likelihood of a beam whose endpoint lies where the field is zero (GMapping's
     /// null likelihood over its likelihood sigma); also the floor for every beam.
     pub unmatched_beam_log_likelihood: f64,
@@ -45,6 +50,7 @@ impl Default for MatcherConfig {
             angular_step_rad: 0.05,
             iterations: 5,
             minimum_score: 0.0,
+            blind_score: 10.0,
             unmatched_beam_log_likelihood: -6.0,
             beam_skip: 0,
             coarse_beam_stride: 1,
@@ -85,6 +91,12 @@ impl MatcherConfig {
             return Err(format!(
                 "minimum_score is {}, must be >= 0",
                 self.minimum_score
+            ));
+        }
+        if !(self.blind_score.is_finite() && (0.0..=1.0e6).contains(&self.blind_score)) {
+            return Err(format!(
+                "blind_score is {}, must lie in [0, 1000000]",
+                self.blind_score
             ));
         }
         if !(self.unmatched_beam_log_likelihood.is_finite()
