@@ -739,3 +739,35 @@ fn walls_at_an_angle_to_the_grid_map_as_well_as_walls_along_it() {
     );
     assert!(first.between(odometry).theta.abs() < 0.2f64.to_radians());
 }
+
+#[test]
+fn open_ground_beyond_the_lasers_reach_is_crossed_on_the_odometry_with_its_learnt_drift() {
+    // The 1 km loop cut by 45 m of open ground (README, "Scans that see nothing"): for
+    // 15 m the 30 m laser sees nothing, and the odometry drifts 0.6°/m in heading. Filter
+    // alone, seed 0. Sampling the motion model there (GMapping's way, `blind_score` 0)
+    // spreads the particles' headings by tens of degrees and the map folds.
+    let b = bundled("open_ground");
+    let mut cfg = MapperConfig::default();
+    cfg.backend.enabled = false;
+    let (out, dead_reckoned) = map_bundled(&b, &cfg);
+    let mut sampled = cfg.clone();
+    sampled.matcher.blind_score = 0.0;
+    let (_, as_sampled) = map_bundled(&b, &sampled);
+    let blind = out.stats.iter().filter(|s| s.blind_particles > 0).count();
+    let f1 = quality(&out.map.to_image(5), &b.world).f1;
+    eprintln!(
+        "open ground: ATE {dead_reckoned:.4} m (F1 {f1:.3}, {blind} blind scans, learnt \
+         {:?}); sampled: {as_sampled:.3} m",
+        out.odometry_bias
+    );
+    assert!(dead_reckoned < 0.10, "ATE {dead_reckoned} m");
+    assert!(f1 > 0.9, "map F1 {f1}");
+    assert!(as_sampled > 1.0, "sampled: ATE {as_sampled} m");
+    // About 15 processed scans see nothing at all, more see only a few beams' worth.
+    assert!(blind >= 10, "{blind} blind scans");
+    // What was learnt is the simulated base's drift: 0.6°/m (0.0105 rad/m) to the left,
+    // corrected to the right; 2 % long.
+    let bias = out.odometry_bias;
+    assert!((bias.heading_rad_per_m + 0.0105).abs() < 0.002, "{bias:?}");
+    assert!((bias.scale + 0.0196).abs() < 0.005, "{bias:?}");
+}

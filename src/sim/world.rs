@@ -468,6 +468,22 @@ pub fn long_loop_route() -> Vec<Point2> {
     ]
 }
 
+/// South end and length of [`open_ground_world`]'s open ground along the west corridor, m.
+pub const OPEN_GROUND_Y_M: (f64, f64) = (50.0, 45.0);
+
+/// [`long_loop_world`] with the building cut by 45 m of open ground on the west side
+/// (`y` from 50 to 95 m, everything west of `x` = 40 m): a parking lot between two wings.
+/// Driving south on the last leg, the 30 m laser sees nothing ahead for the first 15 m, and
+/// then only the far wing's end wall, so the filter has to dead-reckon across it with the
+/// loop's worn odometry (0.6°/m heading drift). Route: [`long_loop_route`]
+/// (`maps/open_ground`).
+pub fn open_ground_world() -> OccupancyImage {
+    let mut img = long_loop_world();
+    let (y0, len) = OPEN_GROUND_Y_M;
+    fill_rect(&mut img, p(-1.0, y0), p(40.0, y0 + len), CellState::Free);
+    img
+}
+
 /// A `w` × `h` m building (see [`loop_world`]) with a 2 m corridor ring 4.5 m inside the
 /// outer walls; `seed` draws the rooms and pilasters.
 fn ring_building(w: f64, h: f64, seed: u64) -> OccupancyImage {
