@@ -60,8 +60,9 @@ pub struct FilterFlags {
     /// Matches scoring below this keep the odometry pose [GMapping: minimumScore] (default 0).
     #[arg(long)]
     pub minimum_score: Option<f64>,
-    /// A match scoring below this is blind: the particle moves by its noise-free odometry
-    /// step, and the wide search takes no such match; 0 turns it off (default 10).
+    /// A match scoring below this (or below a tenth of a small scan's beams) is blind: the
+    /// particle moves by its noise-free odometry step, and the wide search takes no such
+    /// match; 0 turns it off (default 10).
     #[arg(long, value_name = "SCORE")]
     pub blind_score: Option<f64>,
     /// Weight smoothing [GMapping: ogain] (default 3).

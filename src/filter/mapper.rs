@@ -511,7 +511,7 @@ impl Mapper {
                     // moves by its odometry step (Thrun et al., Probabilistic Robotics,
                     // ch. 5: the prediction's mean is the best estimate without a
                     // measurement).
-                    let blind = m.score < cfg.matcher.blind_score;
+                    let blind = cfg.matcher.is_blind(m.score, prepared.hits.len());
                     let prediction = prev.compose(step);
                     let delta = (!blind).then(|| prediction.between(m.pose));
                     if blind {

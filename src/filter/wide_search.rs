@@ -361,7 +361,7 @@ impl WideSearch {
         // The agreement is a mean over the endpoints in observed cells; over a handful
         // of them (a scan in open space) it is high by chance.
         out.applied = rival.is_none()
-            && wide.score >= matcher.blind_score
+            && !matcher.is_blind(wide.score, hits.len())
             && wide_agreement > local_agreement + gain
             && wide_agreement >= ratio * typical
             && wide_overlap >= 0.5 * local_overlap;

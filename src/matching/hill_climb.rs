@@ -21,8 +21,10 @@ pub struct MatcherConfig {
     pub minimum_score: f64,
     /// A match scoring below this is blind: the scan fits nowhere near the start, so it
     /// says nothing about the pose (fewer beams' worth of fit than this, the score being
-    /// at most 1 per beam). A blind particle moves by its noise-free odometry step instead
-    /// of its motion sample, and the wide search takes no blind match. 0 turns it off.
+    /// at most 1 per beam; for a scan of fewer than ten times this many beams, a tenth of
+    /// its beams: [`MatcherConfig::is_blind`]). A blind particle moves by its noise-free
+    /// odometry step instead of its motion sample, and the wide search takes no blind
+    /// match. 0 turns it off.
     pub blind_score: f64,
     /// Log-likelihood of a beam whose endpoint lies where the field is zero (GMapping's
     /// null likelihood over its likelihood sigma); also the floor for every beam.
@@ -61,6 +63,14 @@ impl Default for MatcherConfig {
 }
 
 impl MatcherConfig {
+    /// Whether a match scoring `score` with a scan of `beams` beams is blind: below
+    /// `blind_score`, or below a tenth of the beams where the scan has fewer than ten
+    /// times `blind_score` (a laser with few beams, or `beam_skip`), or a scan without a
+    /// beam. Never with `blind_score` 0.
+    pub fn is_blind(&self, score: f64, beams: usize) -> bool {
+        self.blind_score > 0.0 && (beams == 0 || score < self.blind_score.min(0.1 * beams as f64))
+    }
+
     /// Checks the ranges; the error names the field.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.linear_step_m.is_finite()
@@ -386,6 +396,19 @@ pub(crate) mod tests {
         )
     }
 
+    #[test]
+    fn a_match_is_blind_below_ten_beams_worth_or_a_tenth_of_a_small_scans_beams() {
+        let cfg = MatcherConfig::default();
+        assert!(cfg.is_blind(9.9, 180) && !cfg.is_blind(10.0, 180));
+        // 16 beams (a small laser, or `beam_skip` 10): a tenth of them.
+        assert!(!cfg.is_blind(5.0, 16) && cfg.is_blind(1.5, 16));
+        assert!(cfg.is_blind(0.0, 0));
+        let off = MatcherConfig {
+            blind_score: 0.0,
+            ..cfg
+        };
+        assert!(!off.is_blind(0.0, 180) && !off.is_blind(0.0, 0));
+    }
     #[test]
     fn matcher_recovers_random_offsets_of_a_few_cells_and_degrees() {
         let (g, hits) = room();
