@@ -12,6 +12,7 @@ use crate::log::{LogError, Scan, Scans};
 use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
 use crate::render::{render_map, render_scans, MapRenderer, RenderConfig, RenderError};
 use rayon::prelude::*;
+use std::collections::HashSet;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -340,7 +341,17 @@ pub fn map_log_cancellable(
             matcher: cfg.matcher,
             motion: cfg.motion,
         };
-        let out = close_loops(&node_scans, &processed, &cfg.backend, &settings)?;
+        // A node is blind where most particles' matches were: the scan saw nothing.
+        let blind_at: HashSet<usize> = stats
+            .iter()
+            .filter(|s| 2 * s.blind_particles >= cfg.particles.max(1) && s.blind_particles > 0)
+            .map(|s| s.scan_index)
+            .collect();
+        let blind: Vec<bool> = processed
+            .iter()
+            .map(|(i, _)| blind_at.contains(i))
+            .collect();
+        let out = close_loops(&node_scans, &processed, &blind, &cfg.backend, &settings)?;
         if out.changed {
             (by_odometry, poses) = poses_from_odometry(&odometry, &out.processed);
             if cfg.refine.enabled {

@@ -770,4 +770,18 @@ fn open_ground_beyond_the_lasers_reach_is_crossed_on_the_odometry_with_its_learn
     let bias = out.odometry_bias;
     assert!((bias.heading_rad_per_m + 0.0105).abs() < 0.002, "{bias:?}");
     assert!((bias.scale + 0.0196).abs() < 0.005, "{bias:?}");
+    // With the back end: the steps across the open ground are dead-reckoned, so their
+    // edges carry the odometry's noise and take the closures' correction; with the
+    // filter's stiffness there, the closures bent the whole loop (measured: F1 0.80).
+    cfg.backend.enabled = true;
+    let (with_backend, closed) = map_bundled(&b, &cfg);
+    let f1_closed = quality(&with_backend.map.to_image(5), &b.world).f1;
+    let stats = with_backend.backend.as_ref().map(|o| &o.stats);
+    eprintln!(
+        "open ground with the back end: ATE {closed:.4} m, F1 {f1_closed:.3}, {:?} blind nodes",
+        stats.map(|s| s.blind_nodes)
+    );
+    assert!(stats.is_some_and(|s| s.blind_nodes >= 10 && s.closures_accepted > 0));
+    assert!(closed < 0.10, "ATE {closed} m with the back end");
+    assert!(f1_closed > 0.93, "map F1 {f1_closed} with the back end");
 }

@@ -100,3 +100,47 @@ fn drift_the_filter_corrected_at_once_is_spread_back_over_the_loop() {
         "max error before the jump {before} -> {after}"
     );
 }
+
+#[test]
+fn a_dead_reckoned_step_carries_the_odometrys_noise_and_no_submap_edge_spans_it() {
+    let odometry = straight(8);
+    let cfg = BackendConfig::default();
+    let motion = MotionModelConfig::default();
+    let info = diagonal_information(cfg.sequential_sigma_m, cfg.sequential_sigma_rad);
+    let mut chain = PoseGraph::chain(&odometry, info);
+    let mut blind = vec![false; 8];
+    blind[4] = true;
+    loosen_blind(&mut chain, &odometry, &blind, &motion, &cfg);
+    for e in &chain.edges {
+        if e.to == 4 {
+            // A 0.5 m step: srr · 0.5 = 0.05 m along, 0.3 · srr · 0.5 = 0.015 m across
+            // (floored at the sequential 0.05 m), srt · 0.5 = 0.1 rad.
+            let expect = Matrix3::from_diagonal(&Vector3::new(
+                0.05f64.powi(-2),
+                0.05f64.powi(-2),
+                0.1f64.powi(-2),
+            ));
+            assert!((e.information - expect).norm() < 1e-6, "{}", e.information);
+        } else {
+            assert_eq!(e.information, info);
+        }
+    }
+    // One submap over all eight nodes: its edges stop at the blind node.
+    let submaps = split_into_submaps(
+        &odometry.iter().map(|p| p.x).collect::<Vec<_>>(),
+        &BackendConfig {
+            submap_length_m: 100.0,
+            ..cfg
+        },
+    );
+    assert_eq!(submaps.len(), 1);
+    chain.add_submap_edges(&submaps, info, &blind);
+    let spans = chain
+        .edges
+        .iter()
+        .filter(|e| e.kind == EdgeKind::Submap)
+        .filter(|e| e.from.min(e.to) < 4 && e.from.max(e.to) >= 4)
+        .count();
+    assert_eq!(spans, 0);
+    assert!(chain.edges.iter().any(|e| e.kind == EdgeKind::Submap));
+}

@@ -26,6 +26,7 @@ pub use submaps::{render_submap, split_into_submaps, Submap, SubmapGrids};
 use crate::geometry::Pose2;
 use crate::log::Scan;
 use crate::render::RenderError;
+use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -83,6 +84,9 @@ pub struct BackendStats {
     /// more than 3 σ of the motion noise; their edges are loosened and no submap edge
     /// crosses them.
     pub jumps: usize,
+    /// Nodes whose scan saw nothing (the filter dead-reckoned): their consecutive edges
+    /// carry the odometry's noise and no submap edge spans them.
+    pub blind_nodes: usize,
     /// Groups of closures the first solve rejected and then kept together: each asked
     /// for the same correction into one submap, and the graph could take them.
     pub groups_accepted: usize,
@@ -157,15 +161,43 @@ pub fn loosen_jumps(
     }
 }
 
+/// The consecutive edge into every node of `blind` (its scan saw nothing: most particles'
+/// matches were blind, see `MatcherConfig::is_blind`) gets the odometry's information for
+/// that step, the motion model's standard deviations (at least the usual sequential
+/// ones): the filter dead-reckoned there, so the step is as good as the odometry and no
+/// better, and a closure's correction goes into such steps before it bends the rest.
+pub fn loosen_blind(
+    chain: &mut PoseGraph,
+    odometry: &[Pose2],
+    blind: &[bool],
+    motion: &crate::filter::MotionModelConfig,
+    cfg: &BackendConfig,
+) {
+    for edge in chain.edges.iter_mut() {
+        if edge.kind != EdgeKind::Sequential || !blind.get(edge.to).copied().unwrap_or(false) {
+            continue;
+        }
+        let (sx, sy, st) = motion.sigmas(odometry[edge.from].between(odometry[edge.to]));
+        let s = |v: f64, floor: f64| v.max(floor).powi(-2);
+        edge.information = Matrix3::from_diagonal(&Vector3::new(
+            s(sx, cfg.sequential_sigma_m),
+            s(sy, cfg.sequential_sigma_m),
+            s(st, cfg.sequential_sigma_rad),
+        ));
+    }
+}
+
 fn sigmas(edge: &Edge, nodes: &[Pose2]) -> f64 {
     edge_chi2(edge, nodes).max(0.0).sqrt()
 }
 
 /// Runs the back end on the filter's processed poses `processed` (`(scan index, pose)`,
-/// in scan order); `node_scans[k]` is the scan of `processed[k]`.
+/// in scan order); `node_scans[k]` is the scan of `processed[k]`, `blind[k]` whether the
+/// filter dead-reckoned there (see [`loosen_blind`]; an empty slice for none).
 pub fn close_loops(
     node_scans: &[&Scan],
     processed: &[(usize, Pose2)],
+    blind: &[bool],
     cfg: &BackendConfig,
     settings: &SensorSettings,
 ) -> Result<BackendOutput, BackendError> {
@@ -205,9 +237,15 @@ pub fn close_loops(
     let odometry: Vec<Pose2> = node_scans.iter().map(|s| s.odometry).collect();
     let jumps = jumps(&odometry, &poses, &settings.motion);
     loosen_jumps(&mut chain, &odometry, &jumps, cfg);
+    loosen_blind(&mut chain, &odometry, blind, &settings.motion, cfg);
     stats.jumps = jumps.iter().filter(|&&j| j).count();
+    stats.blind_nodes = blind.iter().filter(|&&b| b).count();
     if cfg.submap_edges {
-        chain.add_submap_edges(&submaps, sequential_info, &jumps);
+        // Submap edges would hold a jump or a dead-reckoned stretch as rigid as the rest.
+        let breaks: Vec<bool> = (0..jumps.len())
+            .map(|k| jumps[k] || blind.get(k).copied().unwrap_or(false))
+            .collect();
+        chain.add_submap_edges(&submaps, sequential_info, &breaks);
     }
     let closure_info = diagonal_information(cfg.closure_sigma_m, cfg.closure_sigma_rad);
     let closure_edges: Vec<Edge> = found

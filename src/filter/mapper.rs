@@ -448,6 +448,7 @@ impl Mapper {
             best_prediction,
             step_since,
             &prepared.hits,
+            prepared.matched_beams,
             path_m,
         );
         let n = self.particles.len();
@@ -511,7 +512,7 @@ impl Mapper {
                     // moves by its odometry step (Thrun et al., Probabilistic Robotics,
                     // ch. 5: the prediction's mean is the best estimate without a
                     // measurement).
-                    let blind = cfg.matcher.is_blind(m.score, prepared.hits.len());
+                    let blind = cfg.matcher.is_blind(m.score, prepared.matched_beams);
                     let prediction = prev.compose(step);
                     let delta = (!blind).then(|| prediction.between(m.pose));
                     if blind {

@@ -244,6 +244,7 @@ impl WideSearch {
         predicted: Pose2,
         step: Pose2,
         hits: &[[f32; 2]],
+        matched_beams: usize,
         path_m: f64,
     ) -> WideOutcome {
         let mut out = WideOutcome::default();
@@ -361,7 +362,7 @@ impl WideSearch {
         // The agreement is a mean over the endpoints in observed cells; over a handful
         // of them (a scan in open space) it is high by chance.
         out.applied = rival.is_none()
-            && !matcher.is_blind(wide.score, hits.len())
+            && !matcher.is_blind(wide.score, matched_beams)
             && wide_agreement > local_agreement + gain
             && wide_agreement >= ratio * typical
             && wide_overlap >= 0.5 * local_overlap;
@@ -468,6 +469,7 @@ mod tests {
             predicted,
             Pose2::IDENTITY,
             hits,
+            hits.len(),
             0.0,
         )
     }
@@ -519,6 +521,7 @@ mod tests {
                 predicted,
                 Pose2::IDENTITY,
                 &hits,
+                hits.len(),
                 0.0,
             );
             assert!(!out.ran, "{out:?}");
@@ -555,6 +558,7 @@ mod tests {
                 predicted,
                 step,
                 &hits,
+                hits.len(),
                 0.7,
             )
         };

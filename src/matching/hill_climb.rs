@@ -63,10 +63,10 @@ impl Default for MatcherConfig {
 }
 
 impl MatcherConfig {
-    /// Whether a match scoring `score` with a scan of `beams` beams is blind: below
-    /// `blind_score`, or below a tenth of the beams where the scan has fewer than ten
-    /// times `blind_score` (a laser with few beams, or `beam_skip`), or a scan without a
-    /// beam. Never with `blind_score` 0.
+    /// Whether a match scoring `score` with a scan of `beams` beams (returns or not, over
+    /// `beam_skip + 1`) is blind: below `blind_score`, or below a tenth of the beams where
+    /// the scan has fewer than ten times `blind_score` (a laser with few beams, or
+    /// `beam_skip`), or a scan without a beam. Never with `blind_score` 0.
     pub fn is_blind(&self, score: f64, beams: usize) -> bool {
         self.blind_score > 0.0 && (beams == 0 || score < self.blind_score.min(0.1 * beams as f64))
     }

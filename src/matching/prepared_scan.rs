@@ -16,6 +16,9 @@ pub struct PreparedScan {
     pub beams: Vec<(Point2, bool)>,
     /// Endpoints of the hit beams in the robot frame, `f32`, for the matcher.
     pub hits: Vec<[f32; 2]>,
+    /// The beams the matcher would use if every one returned: the scan's beams over
+    /// `match_beam_skip + 1`, returns or not (what a match's score is out of at most).
+    pub matched_beams: usize,
 }
 
 impl PreparedScan {
@@ -45,6 +48,7 @@ impl PreparedScan {
             laser_offset: scan.laser_offset,
             beams,
             hits,
+            matched_beams: scan.ranges.len().div_ceil(match_beam_skip + 1),
         }
     }
 
