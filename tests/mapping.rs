@@ -785,3 +785,32 @@ fn open_ground_beyond_the_lasers_reach_is_crossed_on_the_odometry_with_its_learn
     assert!(closed < 0.10, "ATE {closed} m with the back end");
     assert!(f1_closed > 0.93, "map F1 {f1_closed} with the back end");
 }
+
+#[test]
+fn a_laser_that_drops_out_for_eight_metres_is_bridged_on_the_odometry() {
+    // The office log with the laser returning nothing for 20 s (8 m, turns included) three
+    // times: a driver glitch, a cable. Blind particles dead-reckon with the drift learnt
+    // before; sampling the motion model instead (`blind_score` 0) spreads the cloud there
+    // and the filter comes back out of each dropout further off (measured, seeds 0-2: ATE
+    // 0.047-0.048 m against 0.085-0.106 m).
+    let mut b = bundled("office");
+    for (k, s) in b.scans.iter_mut().enumerate() {
+        if [300..400, 700..800, 1100..1200]
+            .iter()
+            .any(|r| r.contains(&k))
+        {
+            let no_echo = s.geometry.max_range_m;
+            s.ranges.iter_mut().for_each(|r| *r = no_echo);
+        }
+    }
+    let cfg = MapperConfig::default();
+    let (out, bridged) = map_bundled(&b, &cfg);
+    let mut sampled = cfg.clone();
+    sampled.matcher.blind_score = 0.0;
+    let (_, as_sampled) = map_bundled(&b, &sampled);
+    let blind = out.stats.iter().filter(|s| s.blind_particles > 0).count();
+    eprintln!("office, laser out 3 × 20 s: ATE {bridged:.4} m ({blind} blind scans), sampled {as_sampled:.4} m");
+    assert!(blind >= 15, "{blind} blind scans");
+    assert!(bridged < 0.07, "ATE {bridged} m");
+    assert!(as_sampled > 1.5 * bridged, "sampled: ATE {as_sampled} m");
+}
