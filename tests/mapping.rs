@@ -792,7 +792,7 @@ fn a_laser_that_drops_out_for_eight_metres_is_bridged_on_the_odometry() {
     // times: a driver glitch, a cable. Blind particles dead-reckon with the drift learnt
     // before; sampling the motion model instead (`blind_score` 0) spreads the cloud there
     // and the filter comes back out of each dropout further off (measured, seeds 0-2: ATE
-    // 0.047-0.048 m against 0.085-0.106 m).
+    // 0.042-0.049 m against 0.085-0.106 m).
     let mut b = bundled("office");
     for (k, s) in b.scans.iter_mut().enumerate() {
         if [300..400, 700..800, 1100..1200]

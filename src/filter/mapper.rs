@@ -19,6 +19,7 @@ use crate::matching::{
     PreparedScan,
 };
 use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
 use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -507,16 +508,21 @@ impl Mapper {
                         );
                     }
                     // A scan that fits nowhere near the sample says nothing about where
-                    // the particle is; its motion noise would then only spread the cloud,
-                    // and the lineage kept later would carry a random heading. Blind, it
-                    // moves by its odometry step (Thrun et al., Probabilistic Robotics,
-                    // ch. 5: the prediction's mean is the best estimate without a
-                    // measurement).
+                    // the particle is; its motion noise (GMapping's, 11° per metre) would
+                    // then only spread the cloud, and the lineage kept later would carry a
+                    // random heading. Blind, it moves by its odometry step corrected by
+                    // the learnt drift, with the noise the odometry showed where the scans
+                    // were sharp (Thrun et al., Probabilistic Robotics, ch. 5: without a
+                    // measurement the belief is the prediction).
                     let blind = cfg.matcher.is_blind(m.score, prepared.matched_beams);
                     let prediction = prev.compose(step);
                     let delta = (!blind).then(|| prediction.between(m.pose));
                     if blind {
-                        m.pose = prediction.compose(bias.correction(step));
+                        let mut rng = stream(seed, k, 2 * n + 1 + i);
+                        let mut n01 = || -> f64 { rng.sample(StandardNormal) };
+                        let [sx, sy, st] = bias.noise;
+                        let noise = Pose2::new(sx * n01(), sy * n01(), st * n01());
+                        m.pose = prediction.compose(bias.correction(step)).compose(noise);
                     }
                     let (pose, l, sigmas) = match cfg.proposal {
                         _ if blind => {

@@ -19,7 +19,9 @@
 //! fitted by least squares over the recent path, each step's weight decaying as
 //! `exp(-path since / memory_m)`, so that a bias that changes (a load, another floor) is
 //! followed. Steps whose correction lies beyond the motion model's 3σ (a reversed step, a
-//! wide-search correction) are not odometry drift and are left out.
+//! wide-search correction) are not odometry drift and are left out. The corrections'
+//! scatter about the fit is the odometry's noise once its drift is taken out: blind
+//! particles draw their step's noise from it, so that they keep a realistic spread.
 
 use super::motion_model::MotionModelConfig;
 use crate::geometry::Pose2;
@@ -31,6 +33,8 @@ const MEMORY_M: f64 = 100.0;
 /// Path (in the fit's weights) below which the fit is not used: too few steps to tell a
 /// bias from the matcher's scatter.
 const MIN_EVIDENCE_M: f64 = 20.0;
+/// Steps (in the fit's weights) of residuals below which no scatter is reported.
+const MIN_RESIDUAL_STEPS: f64 = 10.0;
 
 /// The fitted systematic error, as reported in `stats.json`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
@@ -45,6 +49,11 @@ pub struct OdometryBiasEstimate {
     pub heading_rad_per_m: f64,
     /// Path behind the fit (decayed), metres; the fit is used from `MIN_EVIDENCE_M` on.
     pub evidence_m: f64,
+    /// The scatter of the corrections about the fit, per processed step: standard
+    /// deviations in x, y (m) and θ (rad), each step's residual taken against the fit
+    /// before it. What the odometry's noise is once its drift is taken out (plus the
+    /// matcher's own scatter); zero until enough steps are behind it.
+    pub noise: [f64; 3],
 }
 
 /// Running least-squares sums of the model above.
@@ -59,6 +68,9 @@ pub struct OdometryBias {
     theta_rhs: Vector2<f64>,
     /// Σ |u.x| (decayed).
     evidence_m: f64,
+    /// Σ of the squared residuals in x, y, θ, and their count (decayed).
+    residual_sq: [f64; 3],
+    residual_steps: f64,
 }
 
 impl OdometryBias {
@@ -69,6 +81,15 @@ impl OdometryBias {
             return;
         }
         let keep = (-u.x.abs() / MEMORY_M).exp();
+        let fit = self.estimate();
+        if fit.evidence_m >= MIN_EVIDENCE_M {
+            let c = fit.correction(u);
+            let r = [delta.x - c.x, delta.y - c.y, delta.theta - c.theta];
+            for (sq, r) in self.residual_sq.iter_mut().zip(r) {
+                *sq = keep * *sq + r * r;
+            }
+            self.residual_steps = keep * self.residual_steps + 1.0;
+        }
         self.xx = keep * self.xx + u.x * u.x;
         self.x_dx = keep * self.x_dx + u.x * delta.x;
         self.x_dy = keep * self.x_dy + u.x * delta.y;
@@ -86,6 +107,9 @@ impl OdometryBias {
         };
         if self.evidence_m < MIN_EVIDENCE_M || self.xx <= 0.0 {
             return e;
+        }
+        if self.residual_steps >= MIN_RESIDUAL_STEPS {
+            e.noise = self.residual_sq.map(|sq| (sq / self.residual_steps).sqrt());
         }
         e.scale = self.x_dx / self.xx;
         e.lateral_per_m = self.x_dy / self.xx;
@@ -151,6 +175,16 @@ mod tests {
             (c.theta + 0.0105).abs() < 0.001 && (c.x - 0.02).abs() < 0.002,
             "{c:?}"
         );
+        // The wiggle's scatter: uniform over ±0.5 of 0.004 m, 0.003 m and 0.002 rad.
+        let uniform = |w: f64| w / 12f64.sqrt();
+        let want = [uniform(0.004), uniform(0.003), uniform(0.002)];
+        for (got, want) in e.noise.iter().zip(want) {
+            assert!(
+                (got - want).abs() < 0.25 * want,
+                "{:?} against {want}",
+                e.noise
+            );
+        }
     }
 
     #[test]
@@ -162,6 +196,7 @@ mod tests {
             bias.observe(&motion, u, worn(u, k));
         }
         assert_eq!(bias.estimate().correction(u), Pose2::new(0.0, 0.0, 0.0));
+        assert_eq!(bias.estimate().noise, [0.0; 3]);
         for k in 10..100 {
             bias.observe(&motion, u, worn(u, k));
         }
