@@ -28,6 +28,28 @@ fn short_office_log(dir: &Path, lines: usize) -> PathBuf {
     path
 }
 
+/// A copy of `log` in which the laser returns nothing at the FLASER lines `from..to`
+/// (every range set to the old format's 81.83 m, "no return").
+fn with_dropout(log: &Path, dir: &Path, from: usize, to: usize) -> PathBuf {
+    let path = dir.join("dropout.clf");
+    let mut out = std::fs::File::create(&path).unwrap();
+    let mut k = 0;
+    for line in std::fs::read_to_string(log).unwrap().lines() {
+        let mut fields: Vec<String> = line.split_whitespace().map(str::to_string).collect();
+        if fields.first().is_some_and(|f| f == "FLASER") {
+            if (from..to).contains(&k) {
+                let n: usize = fields[1].parse().unwrap();
+                fields[2..2 + n]
+                    .iter_mut()
+                    .for_each(|r| *r = "81.83".into());
+            }
+            k += 1;
+        }
+        writeln!(out, "{}", fields.join(" ")).unwrap();
+    }
+    path
+}
+
 /// Runs `gridslam map LOG -o OUT ARGS...` (ARGS before the log) and expects success.
 fn map_into(out: &Path, args: &[&str], log: &Path) {
     gridslam()
@@ -107,7 +129,7 @@ fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
     let log = short_office_log(tmp.path(), 1600);
     // The defaults, and the paper's proposal (its default sampling, on the principal axes)
     // with the wide search at every processed scan and the climb's coarse steps on a subset
-    // of the beams, and on the 3 x 3 x 3 grid.
+    // of the beams, and on the 3 x 3 x 3 grid; and with blind particles dead-reckoning.
     for (name, extra) in [
         ("default", &[][..]),
         (
@@ -125,7 +147,15 @@ fn same_seed_gives_byte_identical_outputs_with_one_and_two_threads() {
             "gaussian-grid",
             &["--proposal", "gaussian", "--gaussian-sampling", "grid"][..],
         ),
+        // The laser out for 40 s (16 m) after 56 m: blind particles dead-reckon with the
+        // learnt drift and draw the learnt scatter's noise.
+        ("dropout", &[][..]),
     ] {
+        let log = if name == "dropout" {
+            with_dropout(&log, tmp.path(), 700, 900)
+        } else {
+            log.clone()
+        };
         let run = |threads: &str| {
             let out = tmp.path().join(format!("{name}-t{threads}"));
             let args = [
