@@ -90,8 +90,9 @@ pub struct StepStats {
     /// prediction and that took the end of a second climb from it, the first being dead
     /// weight (`restart_stuck_climbs`).
     pub climb_restarts: usize,
-    /// Particles whose match scored below `blind_score` and that moved by their
-    /// noise-free odometry step (the scan told them nothing).
+    /// Particles whose match was blind ([`MatcherConfig::is_blind`](crate::matching::MatcherConfig::is_blind):
+    /// the scan told them nothing) and that dead-reckoned: their odometry step corrected
+    /// by the learnt drift, with the learnt scatter's noise.
     pub blind_particles: usize,
     /// Bytes held by all particles' maps and fields together, each shared tile counted
     /// once; measured every `MAP_BYTES_EVERY` processed scans (it walks every tile).
@@ -784,7 +785,8 @@ mod tests {
             }
             let s = m.process(&nothing(4, 4.0)).unwrap().unwrap();
             // Each particle's step from its previous processed pose, against the
-            // odometry's 1 m straight ahead (no drift learnt yet: under 20 m driven).
+            // odometry's 1 m straight ahead (no drift and no scatter learnt yet: under
+            // 20 m driven).
             let off: Vec<f64> = m
                 .particles()
                 .iter()

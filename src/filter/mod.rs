@@ -12,7 +12,7 @@ mod resampling;
 mod trajectory;
 mod wide_search;
 
-pub use alignment::{axis_alignment, frame_turn, MIN_TURN_RAD};
+pub use alignment::{axis_alignment, frame_turn, MIN_ENDPOINTS, MIN_TURN_RAD};
 pub use config::{ConfigError, MapperConfig, RefineConfig};
 pub use gaussian_proposal::{GaussianConfig, GaussianProposal, GaussianSampling, ProposalKind};
 pub use mapper::{Mapper, MapperError, StepStats};
