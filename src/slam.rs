@@ -344,7 +344,7 @@ pub fn map_log_cancellable(
         // A node is blind where most particles' matches were: the scan saw nothing.
         let blind_at: HashSet<usize> = stats
             .iter()
-            .filter(|s| 2 * s.blind_particles >= cfg.particles.max(1) && s.blind_particles > 0)
+            .filter(|s| 2 * s.blind_particles >= cfg.particles)
             .map(|s| s.scan_index)
             .collect();
         let blind: Vec<bool> = processed

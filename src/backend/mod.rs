@@ -148,10 +148,7 @@ pub fn loosen_jumps(
     jumps: &[bool],
     cfg: &BackendConfig,
 ) {
-    for edge in chain.edges.iter_mut() {
-        if edge.kind != EdgeKind::Sequential || !jumps.get(edge.to).copied().unwrap_or(false) {
-            continue;
-        }
+    for edge in sequential_edges_into(chain, jumps) {
         let d = odometry[edge.from]
             .between(odometry[edge.to])
             .between(edge.measurement);
@@ -173,10 +170,7 @@ pub fn loosen_blind(
     motion: &crate::filter::MotionModelConfig,
     cfg: &BackendConfig,
 ) {
-    for edge in chain.edges.iter_mut() {
-        if edge.kind != EdgeKind::Sequential || !blind.get(edge.to).copied().unwrap_or(false) {
-            continue;
-        }
+    for edge in sequential_edges_into(chain, blind) {
         let (sx, sy, st) = motion.sigmas(odometry[edge.from].between(odometry[edge.to]));
         let s = |v: f64, floor: f64| v.max(floor).powi(-2);
         edge.information = Matrix3::from_diagonal(&Vector3::new(
@@ -185,6 +179,17 @@ pub fn loosen_blind(
             s(st, cfg.sequential_sigma_rad),
         ));
     }
+}
+
+/// The consecutive edges of `chain` into the nodes flagged in `nodes` (a node past its
+/// end is not flagged).
+fn sequential_edges_into<'a>(
+    chain: &'a mut PoseGraph,
+    nodes: &'a [bool],
+) -> impl Iterator<Item = &'a mut Edge> + 'a {
+    chain.edges.iter_mut().filter(move |e| {
+        e.kind == EdgeKind::Sequential && nodes.get(e.to).copied().unwrap_or(false)
+    })
 }
 
 fn sigmas(edge: &Edge, nodes: &[Pose2]) -> f64 {

@@ -526,19 +526,9 @@ impl Mapper {
                         m.pose = prediction.compose(bias.correction(step)).compose(noise);
                     }
                     let (pose, l, sigmas) = match cfg.proposal {
-                        _ if blind => {
-                            let l = scan_log_likelihood(&p.field, m.pose, &prepared.hits, floor);
-                            (m.pose, l, None)
-                        }
-                        // GMapping: the mode, weighted by the likelihood there:
-                        // w_t = w_{t-1} · p(z_t | m, x_t) (G07 eq. (4), GMapping's form).
-                        ProposalKind::Gmapping => {
-                            let l = scan_log_likelihood(&p.field, m.pose, &prepared.hits, floor);
-                            (m.pose, l, None)
-                        }
                         // The paper: draw from the Gaussian around the mode, weight by η
                         // (G07 eqs. (15)-(19)).
-                        ProposalKind::Gaussian => {
+                        ProposalKind::Gaussian if !blind => {
                             let g = gaussian_proposal::fit(
                                 &p.field,
                                 &prepared.hits,
@@ -554,6 +544,13 @@ impl Mapper {
                             );
                             let pose = g.draw(&mut stream(seed, k, n + 1 + i));
                             (pose, g.log_eta, Some(g.sigmas()))
+                        }
+                        // GMapping (and a blind particle, at its dead-reckoned pose): the
+                        // mode, weighted by the likelihood there:
+                        // w_t = w_{t-1} · p(z_t | m, x_t) (G07 eq. (4), GMapping's form).
+                        _ => {
+                            let l = scan_log_likelihood(&p.field, m.pose, &prepared.hits, floor);
+                            (m.pose, l, None)
                         }
                     };
                     p.pose = pose;

@@ -59,8 +59,7 @@ pub struct OdometryBiasEstimate {
 /// Running least-squares sums of the model above.
 #[derive(Debug, Clone, Default)]
 pub struct OdometryBias {
-    /// Σ u.x², Σ u.x δx, Σ u.x δy.
-    xx: f64,
+    /// Σ u.x δx, Σ u.x δy (Σ u.x² is `theta_normal[(1, 1)]`).
     x_dx: f64,
     x_dy: f64,
     /// Normal equations of (a, b) for δθ over (u.θ, u.x).
@@ -90,7 +89,6 @@ impl OdometryBias {
             }
             self.residual_steps = keep * self.residual_steps + 1.0;
         }
-        self.xx = keep * self.xx + u.x * u.x;
         self.x_dx = keep * self.x_dx + u.x * delta.x;
         self.x_dy = keep * self.x_dy + u.x * delta.y;
         let g = Vector2::new(u.theta, u.x);
@@ -105,14 +103,15 @@ impl OdometryBias {
             evidence_m: self.evidence_m,
             ..Default::default()
         };
-        if self.evidence_m < MIN_EVIDENCE_M || self.xx <= 0.0 {
+        let xx = self.theta_normal[(1, 1)];
+        if self.evidence_m < MIN_EVIDENCE_M || xx <= 0.0 {
             return e;
         }
         if self.residual_steps >= MIN_RESIDUAL_STEPS {
             e.noise = self.residual_sq.map(|sq| (sq / self.residual_steps).sqrt());
         }
-        e.scale = self.x_dx / self.xx;
-        e.lateral_per_m = self.x_dy / self.xx;
+        e.scale = self.x_dx / xx;
+        e.lateral_per_m = self.x_dy / xx;
         // Straight driving alone leaves the rotation scale undetermined: then fit the
         // heading drift only.
         match self.theta_normal.try_inverse() {
@@ -121,7 +120,7 @@ impl OdometryBias {
                 e.rotation_scale = ab[0];
                 e.heading_rad_per_m = ab[1];
             }
-            _ => e.heading_rad_per_m = self.theta_rhs[1] / self.theta_normal[(1, 1)],
+            _ => e.heading_rad_per_m = self.theta_rhs[1] / xx,
         }
         e
     }

@@ -468,9 +468,6 @@ pub fn long_loop_route() -> Vec<Point2> {
     ]
 }
 
-/// South end and length of [`open_ground_world`]'s open ground along the west corridor, m.
-pub const OPEN_GROUND_Y_M: (f64, f64) = (50.0, 45.0);
-
 /// [`long_loop_world`] with the building cut by 45 m of open ground on the west side
 /// (`y` from 50 to 95 m, everything west of `x` = 40 m): a parking lot between two wings.
 /// Driving south on the last leg, the 30 m laser sees nothing ahead for the first 15 m, and
@@ -479,8 +476,7 @@ pub const OPEN_GROUND_Y_M: (f64, f64) = (50.0, 45.0);
 /// (`maps/open_ground`).
 pub fn open_ground_world() -> OccupancyImage {
     let mut img = long_loop_world();
-    let (y0, len) = OPEN_GROUND_Y_M;
-    fill_rect(&mut img, p(-1.0, y0), p(40.0, y0 + len), CellState::Free);
+    fill_rect(&mut img, p(-1.0, 50.0), p(40.0, 95.0), CellState::Free);
     img
 }
 
