@@ -787,6 +787,61 @@ fn open_ground_beyond_the_lasers_reach_is_crossed_on_the_odometry_with_its_learn
 }
 
 #[test]
+fn the_plain_corridor_loop_folds_the_filter_alone_in_its_corridor_and_nowhere_else() {
+    // The 1 km loop with 120 m of its east corridor stripped plain (README, "A plain
+    // corridor on the 1 km loop"): the test world issue 10 asks for, where 30 particles
+    // alone end more than 1 m off. The matcher slides back along the corridor (the
+    // featureless-corridor bias), every particle alike, and the loop after it is mapped
+    // consistently at the wrong place. Filter alone, seed 0 (measured: ATE 4.34 m, the
+    // corridor 7.7 % short).
+    let b = bundled("plain_corridor_loop");
+    let mut cfg = MapperConfig::default();
+    cfg.backend.enabled = false;
+    let (out, e) = map_bundled(&b, &cfg);
+    // The east leg's scans where the truth enters and leaves the plain part (y 20-140 m).
+    let on_east_leg = |y: f64| {
+        b.truth
+            .iter()
+            .position(|(_, p)| p.x > 350.0 && p.y >= y)
+            .unwrap()
+    };
+    let (ka, kb) = (on_east_leg(20.0), on_east_leg(140.0));
+    let off = |k: usize| {
+        let (t, p) = (b.truth[k].1, out.poses[k]);
+        ((p.x - t.x).powi(2) + (p.y - t.y).powi(2)).sqrt()
+    };
+    let length = |a: Pose2, c: Pose2| a.between(c).translation_norm();
+    let shortening =
+        1.0 - length(out.poses[ka], out.poses[kb]) / length(b.truth[ka].1, b.truth[kb].1);
+    eprintln!(
+        "plain corridor loop: ATE {e:.3} m; {:.3} m off entering the corridor, {:.3} m leaving \
+         it, corridor {:.1} % short",
+        off(ka),
+        off(kb),
+        100.0 * shortening
+    );
+    assert!(e > 1.0, "ATE {e} m: the filter alone should fail here");
+    assert!(off(ka) < 0.1, "{} m off before the corridor", off(ka));
+    assert!(
+        shortening > 0.04,
+        "corridor {:.1} % short",
+        100.0 * shortening
+    );
+    // What the loop gets wrong after the corridor is that shortening, carried along: on
+    // the way back down the west leg, 60 m before the start, it is as far off.
+    let kc = kb
+        + b.truth[kb..]
+            .iter()
+            .position(|(_, p)| p.x < 10.0 && p.y <= 60.0)
+            .unwrap();
+    assert!(
+        (off(kb) - off(kc)).abs() < 1.0,
+        "{} m off at scan {kc}",
+        off(kc)
+    );
+}
+
+#[test]
 fn a_laser_that_drops_out_for_eight_metres_is_bridged_on_the_odometry() {
     // The office log with the laser returning nothing for 20 s (8 m, turns included) three
     // times: a driver glitch, a cable. Blind particles dead-reckon with the drift learnt

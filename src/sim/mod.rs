@@ -47,7 +47,7 @@ pub use route::{follow_route, parse_waypoints, MotionConfig, Route};
 pub use simulate::{simulate, DriftStats, SimConfig, SimOutput};
 pub use world::{
     long_loop_route, long_loop_world, loop_route, loop_world, office_route, office_world,
-    open_ground_world, twin_rooms_route, twin_rooms_world,
+    open_ground_world, plain_corridor_loop_world, twin_rooms_route, twin_rooms_world,
 };
 
 use crate::export::CellState;

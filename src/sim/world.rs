@@ -480,6 +480,27 @@ pub fn open_ground_world() -> OccupancyImage {
     img
 }
 
+/// [`long_loop_world`] with 120 m of its east corridor stripped plain (`y` from 20 to
+/// 140 m): no room, door, niche or pilaster on either side, two straight walls 2 m apart.
+/// Driving north along it, the 30 m laser sees nothing ahead over the middle 60 m, so the
+/// scans fix the robot's position across the corridor and never along it (the README's
+/// "featureless corridors"); the matcher's slide shortens it, and nothing after it can
+/// tell. Route: [`long_loop_route`] (`maps/plain_corridor_loop`).
+pub fn plain_corridor_loop_world() -> OccupancyImage {
+    let (w, y0, y1) = (361.0, 20.0, 140.0);
+    let mut img = long_loop_world();
+    fill_rect(
+        &mut img,
+        p(w - 11.5, y0),
+        p(w + 1.0, y1),
+        CellState::Unknown,
+    );
+    fill_rect(&mut img, p(w - 6.5, y0), p(w - 4.5, y1), CellState::Free);
+    draw_wall(&mut img, p(w - 6.5, y0), p(w - 6.5, y1), WALL_M);
+    draw_wall(&mut img, p(w - 4.5, y0), p(w - 4.5, y1), WALL_M);
+    img
+}
+
 /// A `w` × `h` m building (see [`loop_world`]) with a 2 m corridor ring 4.5 m inside the
 /// outer walls; `seed` draws the rooms and pilasters.
 fn ring_building(w: f64, h: f64, seed: u64) -> OccupancyImage {
