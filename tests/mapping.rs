@@ -787,10 +787,9 @@ fn open_ground_beyond_the_lasers_reach_is_crossed_on_the_odometry_with_its_learn
 }
 
 #[test]
-fn the_plain_corridor_loop_folds_the_filter_alone_in_its_corridor_and_nowhere_else() {
+fn the_plain_corridor_loop_folds_the_filter_alone_and_the_back_end_takes_the_odometry_there() {
     // The 1 km loop with 120 m of its east corridor stripped plain (README, "A plain
-    // corridor on the 1 km loop"): the test world issue 10 asks for, where 30 particles
-    // alone end more than 1 m off. The matcher slides back along the corridor (the
+    // corridor on the 1 km loop"): where 30 particles alone end more than 1 m off. The matcher slides back along the corridor (the
     // featureless-corridor bias), every particle alike, and the loop after it is mapped
     // consistently at the wrong place. Filter alone, seed 0 (measured: ATE 4.34 m, the
     // corridor 7.7 % short).
@@ -839,6 +838,62 @@ fn the_plain_corridor_loop_folds_the_filter_alone_in_its_corridor_and_nowhere_el
         "{} m off at scan {kc}",
         off(kc)
     );
+    // The back end finds the stretch whose scans do not fix the position along the
+    // corridor and takes the (drift-corrected) odometry's steps along it; the closures at
+    // the start are then searched for near the truth (measured: ATE 0.126 m, the corridor
+    // 0.3 % short, 111 nodes).
+    cfg.backend.enabled = true;
+    let (closed, e_closed) = map_bundled(&b, &cfg);
+    let stats = &closed.backend.as_ref().unwrap().stats;
+    let closed_shortening =
+        1.0 - length(closed.poses[ka], closed.poses[kb]) / length(b.truth[ka].1, b.truth[kb].1);
+    eprintln!(
+        "with the back end: ATE {e_closed:.3} m, corridor {:.2} % short, {} nodes on the \
+         odometry, {} closures kept",
+        100.0 * closed_shortening,
+        stats.unconstrained_nodes,
+        stats.closures_accepted
+    );
+    assert!(e_closed < 0.25, "ATE {e_closed} m with the back end");
+    assert!(
+        closed_shortening.abs() < 0.02,
+        "corridor {:.2} % short",
+        100.0 * closed_shortening
+    );
+    assert!(
+        stats.unconstrained_nodes >= 60 && stats.closures_accepted > 0,
+        "{stats:?}"
+    );
+}
+
+#[test]
+fn the_back_end_takes_a_plain_corridors_length_from_the_odometry() {
+    // maps/corridor at the defaults: the filter's corridor is 13 % short (see the Gaussian
+    // proposal's test above); the back end, finding that the scans along it fix nothing
+    // along it, takes the odometry's steps there (measured -1.9 % against -13.2 % with
+    // `degenerate_ratio` 0). No loop to close: the odometry alone corrects it.
+    let b = bundled("corridor");
+    let cfg = MapperConfig::default();
+    let (out, e) = map_bundled(&b, &cfg);
+    let err = corridor_length_error(&b, &out.poses);
+    let mut off = cfg.clone();
+    off.backend.degenerate_ratio = 0.0;
+    let (before, e_before) = map_bundled(&b, &off);
+    let err_before = corridor_length_error(&b, &before.poses);
+    eprintln!(
+        "corridor: {:+.2} % (ATE {e:.3} m), without: {:+.2} % (ATE {e_before:.3} m)",
+        100.0 * err,
+        100.0 * err_before
+    );
+    assert!(
+        err.abs() < 0.04,
+        "corridor length off by {:+.2} %",
+        100.0 * err
+    );
+    assert!(err_before < -0.08, "without: {:+.2} %", 100.0 * err_before);
+    let stats = &out.backend.as_ref().unwrap().stats;
+    assert!(stats.unconstrained_nodes >= 30, "{stats:?}");
+    assert!(stats.weakest_stretch_ratio.is_some_and(|r| r < 0.15));
 }
 
 #[test]

@@ -69,6 +69,12 @@ pub struct BackendConfig {
     /// can take them (the loop the filter failed to close; see "Closure groups" in the
     /// README).
     pub min_group_closures: usize,
+    /// A stretch of path as long as a submap whose scans' information in one direction is
+    /// below this share of the strongest direction's (the curvature of the matching score,
+    /// summed over the stretch) does not fix that direction: there the consecutive edges
+    /// take the odometry's step along it (see "A plain corridor on the 1 km loop" in the
+    /// README). 0 turns it off.
+    pub degenerate_ratio: f64,
     /// Largest number of Levenberg–Marquardt iterations per solve.
     pub max_iterations: u32,
 }
@@ -102,6 +108,7 @@ impl Default for BackendConfig {
             loss_scale: 1.0,
             outlier_sigmas: 3.0,
             min_group_closures: 3,
+            degenerate_ratio: 0.15,
             max_iterations: 30,
         }
     }
@@ -172,6 +179,7 @@ impl BackendConfig {
                 self.min_group_closures
             ));
         }
+        non_neg("degenerate_ratio", self.degenerate_ratio, 1.0)?;
         if self.max_iterations == 0 || self.max_iterations > 1000 {
             return Err(format!(
                 "backend.max_iterations is {}, must lie in [1, 1000]",

@@ -5,23 +5,29 @@
 //! pose and keeps the right hypothesis locally; the back end fixes what drifted over long
 //! loops.
 //!
-//! [`close_loops`] reads like the method: cut submaps, pick candidate pairs, match them,
-//! build the graph, solve, reject closures the solution disagrees with, solve again.
+//! [`close_loops`] reads like the method: cut submaps, take the odometry's steps along
+//! what stretches of scans do not fix, pick candidate pairs, match them, build the graph,
+//! solve, reject closures the solution disagrees with, solve again.
 
 mod closures;
 mod config;
+mod degeneracy;
 mod pose_graph;
 mod solver;
 mod submaps;
 
 pub use closures::{find_candidates, match_candidates, Candidate, ClosureMatch, SensorSettings};
 pub use config::BackendConfig;
+pub use degeneracy::{
+    compose_chain, field_fix, odometry_where_unconstrained, scan_fixes, stretch_fixes,
+    weak_direction, weakest_ratio,
+};
 pub use pose_graph::{diagonal_information, edge_chi2, edge_error, Edge, EdgeKind, PoseGraph};
 pub use solver::{
     optimize, solve_rejecting_outliers, total_cost, RobustLoss, RobustSolution, SolveReport,
     SolverConfig, SolverError,
 };
-pub use submaps::{render_submap, split_into_submaps, Submap, SubmapGrids};
+pub use submaps::{render_submap, render_submap_field, split_into_submaps, Submap, SubmapGrids};
 
 use crate::geometry::Pose2;
 use crate::log::Scan;
@@ -87,6 +93,14 @@ pub struct BackendStats {
     /// Nodes whose scan saw nothing (the filter dead-reckoned): their consecutive edges
     /// carry the odometry's noise and no submap edge spans them.
     pub blind_nodes: usize,
+    /// Nodes in a stretch of path (a submap's length) whose scans do not fix one direction
+    /// (its information below `degenerate_ratio` of the strongest direction's, see
+    /// [`weak_direction`]): along it their consecutive edges take the odometry's step, and
+    /// no submap edge spans them.
+    pub unconstrained_nodes: usize,
+    /// The smallest ratio of the weakest direction's information to the strongest over
+    /// the stretches (none with `degenerate_ratio` 0).
+    pub weakest_stretch_ratio: Option<f64>,
     /// Groups of closures the first solve rejected and then kept together: each asked
     /// for the same correction into one submap, and the graph could take them.
     pub groups_accepted: usize,
@@ -111,7 +125,7 @@ pub struct BackendStats {
 pub struct BackendOutput {
     /// The processed poses after optimisation, `(scan index, pose)` as given.
     pub processed: Vec<(usize, Pose2)>,
-    /// Whether any pose changed (some closure was kept).
+    /// Whether any pose changed (some closure was kept, or some edge took the odometry).
     pub changed: bool,
     /// What happened.
     pub stats: BackendStats,
@@ -221,13 +235,42 @@ pub fn close_loops(
         path_m.push(driven);
     }
 
-    // 1. Submaps and the pairs to try; 2. match them.
+    // 1. Submaps; the filter's chain, with the odometry's steps along what stretches of
+    // scans do not fix, and composed anew where that changed a step.
     let submaps = split_into_submaps(&path_m, cfg);
     stats.submaps = submaps.len();
-    let candidates = find_candidates(processed, &path_m, &submaps, cfg);
+    let sequential_info = diagonal_information(cfg.sequential_sigma_m, cfg.sequential_sigma_rad);
+    let mut chain = PoseGraph::chain(&poses, sequential_info);
+    let odometry: Vec<Pose2> = node_scans.iter().map(|s| s.odometry).collect();
+    let jumps = jumps(&odometry, &poses, &settings.motion);
+    loosen_jumps(&mut chain, &odometry, &jumps, cfg);
+    let unconstrained = if cfg.degenerate_ratio > 0.0 {
+        let fixes = scan_fixes(node_scans, processed, &submaps, cfg, settings)?;
+        let stretches = stretch_fixes(&fixes, &path_m, cfg.submap_length_m);
+        stats.weakest_stretch_ratio = Some(weakest_ratio(&stretches));
+        let weak: Vec<_> = stretches
+            .iter()
+            .map(|f| weak_direction(f, cfg.degenerate_ratio))
+            .collect();
+        odometry_where_unconstrained(&mut chain, &odometry, &weak, blind, &settings.motion, cfg)
+    } else {
+        vec![false; poses.len()]
+    };
+    stats.unconstrained_nodes = unconstrained.iter().filter(|&&u| u).count();
+    if stats.unconstrained_nodes > 0 {
+        compose_chain(&mut chain);
+    }
+    let start: Vec<(usize, Pose2)> = processed
+        .iter()
+        .zip(&chain.nodes)
+        .map(|(&(i, _), &p)| (i, p))
+        .collect();
+
+    // 2. The pairs to try, around those poses; match them.
+    let candidates = find_candidates(&start, &path_m, &submaps, cfg);
     stats.closures_considered = candidates.len();
     let found: Vec<ClosureMatch> =
-        match_candidates(node_scans, processed, &submaps, &candidates, cfg, settings)?
+        match_candidates(node_scans, &start, &submaps, &candidates, cfg, settings)?
             .into_iter()
             .flatten()
             .collect();
@@ -235,20 +278,15 @@ pub fn close_loops(
     stats.rejected_by_score = candidates.len() - found.len();
     stats.search_s = t0.elapsed().as_secs_f64();
 
-    // 3. The graph: the filter's chain plus every closure found.
+    // 3. The graph: that chain plus every closure found.
     let t1 = Instant::now();
-    let sequential_info = diagonal_information(cfg.sequential_sigma_m, cfg.sequential_sigma_rad);
-    let mut chain = PoseGraph::chain(&poses, sequential_info);
-    let odometry: Vec<Pose2> = node_scans.iter().map(|s| s.odometry).collect();
-    let jumps = jumps(&odometry, &poses, &settings.motion);
-    loosen_jumps(&mut chain, &odometry, &jumps, cfg);
     loosen_blind(&mut chain, &odometry, blind, &settings.motion, cfg);
     stats.jumps = jumps.iter().filter(|&&j| j).count();
     stats.blind_nodes = blind.iter().filter(|&&b| b).count();
     if cfg.submap_edges {
         // Submap edges would hold a jump or a dead-reckoned stretch as rigid as the rest.
         let breaks: Vec<bool> = (0..jumps.len())
-            .map(|k| jumps[k] || blind.get(k).copied().unwrap_or(false))
+            .map(|k| jumps[k] || unconstrained[k] || blind.get(k).copied().unwrap_or(false))
             .collect();
         chain.add_submap_edges(&submaps, sequential_info, &breaks);
     }
@@ -260,7 +298,7 @@ pub fn close_loops(
             Edge {
                 from: anchor,
                 to: m.candidate.node,
-                measurement: poses[anchor].between(m.pose),
+                measurement: chain.nodes[anchor].between(m.pose),
                 information: closure_info,
                 kind: EdgeKind::Closure,
             }
@@ -314,7 +352,7 @@ pub fn close_loops(
             .zip(&optimised)
             .map(|(&(i, _), &p)| (i, p))
             .collect(),
-        changed: stats.closures_accepted > 0,
+        changed: stats.closures_accepted > 0 || stats.unconstrained_nodes > 0,
         stats,
     })
 }

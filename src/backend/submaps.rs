@@ -4,7 +4,7 @@
 
 use super::config::BackendConfig;
 use crate::geometry::Pose2;
-use crate::grid::{CellIndex, LogOddsConfig, MapLimits};
+use crate::grid::{CellIndex, LogOddsConfig, MapLimits, TiledGrid};
 use crate::log::Scan;
 use crate::matching::{FieldConfig, LikelihoodField, PrecomputedGrids};
 use crate::render::{render_scans, RenderConfig, RenderError};
@@ -60,6 +60,40 @@ pub fn render_submap(
     sensor: LogOddsConfig,
     limits: MapLimits,
 ) -> Result<SubmapGrids, RenderError> {
+    let (grid, field) = render_submap_field(
+        submap,
+        node_scans,
+        nodes,
+        cfg,
+        max_usable_range_m,
+        sensor,
+        limits,
+    )?;
+    let patch = match grid.known_bounds() {
+        Some((lo, hi)) => {
+            let m = field.radius_cells();
+            field.score_patch(
+                CellIndex::new(lo.x - m, lo.y - m),
+                CellIndex::new(hi.x + m, hi.y + m),
+            )
+        }
+        None => field.score_patch(CellIndex::new(0, 0), CellIndex::new(-1, -1)),
+    };
+    let grids = PrecomputedGrids::new(&patch, cfg.bnb_depth);
+    Ok(SubmapGrids { field, grids })
+}
+
+/// The grid of `submap`'s scans at their node poses and its likelihood field (sigma
+/// `cfg.field_sigma_m`), without the search grids.
+pub fn render_submap_field(
+    submap: &Submap,
+    node_scans: &[&Scan],
+    nodes: &[(usize, Pose2)],
+    cfg: &BackendConfig,
+    max_usable_range_m: f64,
+    sensor: LogOddsConfig,
+    limits: MapLimits,
+) -> Result<(TiledGrid, LikelihoodField), RenderError> {
     let render_cfg = RenderConfig {
         resolution_m: cfg.resolution_m,
         max_usable_range_m,
@@ -80,18 +114,7 @@ pub fn render_submap(
             cutoff_sigmas: 3.0,
         },
     );
-    let patch = match grid.known_bounds() {
-        Some((lo, hi)) => {
-            let m = field.radius_cells();
-            field.score_patch(
-                CellIndex::new(lo.x - m, lo.y - m),
-                CellIndex::new(hi.x + m, hi.y + m),
-            )
-        }
-        None => field.score_patch(CellIndex::new(0, 0), CellIndex::new(-1, -1)),
-    };
-    let grids = PrecomputedGrids::new(&patch, cfg.bnb_depth);
-    Ok(SubmapGrids { field, grids })
+    Ok((grid, field))
 }
 
 #[cfg(test)]

@@ -267,6 +267,10 @@ pub struct BackendFlags {
     /// submap from at least this many scans, are tried together (default 3).
     #[arg(long, value_name = "N")]
     pub closure_group: Option<usize>,
+    /// Where a submap's length of scans has less than this share of its strongest
+    /// direction's information in another, take the odometry along it (default 0.15; 0 off).
+    #[arg(long, value_name = "RATIO")]
+    pub degenerate_ratio: Option<f64>,
     /// Largest Levenberg-Marquardt iterations per solve (default 30).
     #[arg(long, value_name = "N")]
     pub solver_iterations: Option<u32>,
@@ -370,6 +374,9 @@ impl BackendFlags {
         if let Some(v) = self.closure_group {
             b.min_group_closures = v;
         }
+        if let Some(v) = self.degenerate_ratio {
+            b.degenerate_ratio = v;
+        }
         if let Some(v) = self.solver_iterations {
             b.max_iterations = v;
         }
@@ -467,6 +474,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("backend.loss_scale", "--closure-loss-scale"),
     ("backend.outlier_sigmas", "--closure-outlier"),
     ("backend.min_group_closures", "--closure-group"),
+    ("backend.degenerate_ratio", "--degenerate-ratio"),
     ("backend.max_iterations", "--solver-iterations"),
 ];
 
