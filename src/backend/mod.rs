@@ -286,7 +286,11 @@ pub fn close_loops(
     if cfg.submap_edges {
         // Submap edges would hold a jump or a dead-reckoned stretch as rigid as the rest.
         let breaks: Vec<bool> = (0..jumps.len())
-            .map(|k| jumps[k] || unconstrained[k] || blind.get(k).copied().unwrap_or(false))
+            .map(|k| {
+                jumps[k]
+                    || unconstrained.get(k).copied().unwrap_or(false)
+                    || blind.get(k).copied().unwrap_or(false)
+            })
             .collect();
         chain.add_submap_edges(&submaps, sequential_info, &breaks);
     }
