@@ -18,13 +18,13 @@
 
 use super::pose_graph::{Edge, EdgeKind, PoseGraph};
 use super::submaps::{render_submap_field, Submap};
-use super::{BackendConfig, SensorSettings};
+use super::{motion_information, BackendConfig, SensorSettings};
 use crate::filter::{MotionModelConfig, OdometryBias};
 use crate::geometry::Pose2;
 use crate::log::Scan;
 use crate::matching::{scan_score, LikelihoodField, PreparedScan};
 use crate::render::RenderError;
-use nalgebra::{Matrix2, Rotation2, SymmetricEigen, Vector2};
+use nalgebra::{Matrix2, Matrix3, Rotation2, SymmetricEigen, Vector2};
 use rayon::prelude::*;
 
 /// The translational curvature of [`scan_score`] of `hits` (robot frame) at `pose` on
@@ -109,9 +109,9 @@ pub fn stretch_fixes(fixes: &[Matrix2<f64>], path_m: &[f64], length_m: f64) -> V
         .collect()
 }
 
-/// The direction `fix` does not fix, if any: its weakest eigenvector, where the
-/// eigenvalue is below `ratio` times the strongest. None with `ratio` 0 or an empty fix.
-pub fn weak_direction(fix: &Matrix2<f64>, ratio: f64) -> Option<Vector2<f64>> {
+/// The weakest direction of `fix` and its eigenvalue's ratio to the strongest's; None for
+/// a fix without any information.
+fn weakest_axis(fix: &Matrix2<f64>) -> Option<(f64, Vector2<f64>)> {
     let eig = SymmetricEigen::new(*fix);
     let (weak, strong) = if eig.eigenvalues[0] <= eig.eigenvalues[1] {
         (0, 1)
@@ -119,23 +119,22 @@ pub fn weak_direction(fix: &Matrix2<f64>, ratio: f64) -> Option<Vector2<f64>> {
         (1, 0)
     };
     let (lw, ls) = (eig.eigenvalues[weak], eig.eigenvalues[strong]);
-    (ratio > 0.0 && ls > 0.0 && lw < ratio * ls).then(|| eig.eigenvectors.column(weak).into_owned())
+    (ls > 0.0).then(|| (lw / ls, eig.eigenvectors.column(weak).into_owned()))
 }
 
-/// The smallest ratio of the weakest to the strongest eigenvalue over `fixes` (1 for
-/// none), for stats.json: how close the log came to a stretch that fixes nothing.
+/// The direction `fix` does not fix, if any: its weakest eigenvector, where the
+/// eigenvalue is below `ratio` times the strongest. None with `ratio` 0 or an empty fix.
+pub fn weak_direction(fix: &Matrix2<f64>, ratio: f64) -> Option<Vector2<f64>> {
+    weakest_axis(fix).and_then(|(r, v)| (ratio > 0.0 && r < ratio).then_some(v))
+}
+
+/// The smallest ratio of the weakest to the strongest eigenvalue over `fixes` (0 for an
+/// empty fix, 1 for no fixes), for stats.json: how close the log came to a stretch that
+/// fixes nothing.
 pub fn weakest_ratio(fixes: &[Matrix2<f64>]) -> f64 {
     fixes
         .iter()
-        .map(|f| {
-            let e = SymmetricEigen::new(*f).eigenvalues;
-            let (lo, hi) = (e.min(), e.max());
-            if hi > 0.0 {
-                (lo / hi).max(0.0)
-            } else {
-                0.0
-            }
-        })
+        .map(|f| weakest_axis(f).map_or(0.0, |(r, _)| r.max(0.0)))
         .fold(1.0, f64::min)
 }
 
@@ -201,25 +200,20 @@ fn take_odometry_along(
     let odometry_t = turn.inverse() * Vector2::new(step.x, step.y);
     let t = turn * (filter_t + v * v.dot(&(odometry_t - filter_t)));
     edge.measurement = Pose2::new(t.x, t.y, edge.measurement.theta);
-    let (sx, sy, _) = motion.sigmas(step);
-    let odometry_info = Matrix2::new(
-        sx.max(cfg.sequential_sigma_m).powi(-2),
-        0.0,
-        0.0,
-        sy.max(cfg.sequential_sigma_m).powi(-2),
-    );
+    let odometry_info = motion_information(step, motion, cfg)
+        .fixed_view::<2, 2>(0, 0)
+        .into_owned();
     let v_start = turn * v;
     let along = v_start.dot(&(odometry_info * v_start));
     let across = Vector2::new(-v.y, v.x);
     let info =
         v * v.transpose() * along + across * across.transpose() * cfg.sequential_sigma_m.powi(-2);
-    for r in 0..2 {
-        for c in 0..2 {
-            edge.information[(r, c)] = info[(r, c)];
-        }
-        edge.information[(r, 2)] = 0.0;
-        edge.information[(2, r)] = 0.0;
-    }
+    let theta_info = edge.information[(2, 2)];
+    edge.information = Matrix3::zeros();
+    edge.information
+        .fixed_view_mut::<2, 2>(0, 0)
+        .copy_from(&info);
+    edge.information[(2, 2)] = theta_info;
 }
 
 /// Node `k + 1` placed at node `k` composed with the consecutive edge into it, from the

@@ -185,14 +185,26 @@ pub fn loosen_blind(
     cfg: &BackendConfig,
 ) {
     for edge in sequential_edges_into(chain, blind) {
-        let (sx, sy, st) = motion.sigmas(odometry[edge.from].between(odometry[edge.to]));
-        let s = |v: f64, floor: f64| v.max(floor).powi(-2);
-        edge.information = Matrix3::from_diagonal(&Vector3::new(
-            s(sx, cfg.sequential_sigma_m),
-            s(sy, cfg.sequential_sigma_m),
-            s(st, cfg.sequential_sigma_rad),
-        ));
+        edge.information =
+            motion_information(odometry[edge.from].between(odometry[edge.to]), motion, cfg);
     }
+}
+
+/// The motion model's information for odometry step `step` (in the step's frame), each
+/// standard deviation at least the usual sequential one: what a consecutive edge holds
+/// where the odometry is its only measurement.
+fn motion_information(
+    step: Pose2,
+    motion: &crate::filter::MotionModelConfig,
+    cfg: &BackendConfig,
+) -> Matrix3<f64> {
+    let (sx, sy, st) = motion.sigmas(step);
+    let s = |v: f64, floor: f64| v.max(floor).powi(-2);
+    Matrix3::from_diagonal(&Vector3::new(
+        s(sx, cfg.sequential_sigma_m),
+        s(sy, cfg.sequential_sigma_m),
+        s(st, cfg.sequential_sigma_rad),
+    ))
 }
 
 /// The consecutive edges of `chain` into the nodes flagged in `nodes` (a node past its
