@@ -789,8 +789,9 @@ fn open_ground_beyond_the_lasers_reach_is_crossed_on_the_odometry_with_its_learn
 #[test]
 fn the_plain_corridor_loop_folds_the_filter_alone_and_the_back_end_takes_the_odometry_there() {
     // The 1 km loop with 120 m of its east corridor stripped plain (README, "A plain
-    // corridor on the 1 km loop"): where 30 particles alone end more than 1 m off. The matcher slides back along the corridor (the
-    // featureless-corridor bias), every particle alike, and the loop after it is mapped
+    // corridor on the 1 km loop"): where 30 particles alone end more than 1 m off. The
+    // matcher slides back along the corridor (the featureless-corridor bias), every
+    // particle alike, and the loop after it is mapped
     // consistently at the wrong place. Filter alone, seed 0 (measured: ATE 4.34 m, the
     // corridor 7.7 % short).
     let b = bundled("plain_corridor_loop");

@@ -122,15 +122,7 @@ pub fn match_candidates(
     let matched: Vec<Vec<(usize, Option<ClosureMatch>)>> = groups
         .par_iter()
         .map(|(s, members)| {
-            let grids = render_submap(
-                &submaps[*s],
-                node_scans,
-                nodes,
-                cfg,
-                settings.max_usable_range_m,
-                settings.sensor,
-                settings.limits,
-            )?;
+            let grids = render_submap(&submaps[*s], node_scans, nodes, cfg, settings)?;
             // A submap's candidates in parallel too: the groups are uneven (on Intel
             // 1 to 60 candidates), so the last large group would otherwise run alone.
             Ok(members

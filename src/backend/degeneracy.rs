@@ -68,15 +68,7 @@ pub fn scan_fixes(
     let per_submap: Vec<Vec<Matrix2<f64>>> = submaps
         .par_iter()
         .map(|sm| {
-            let (_, field) = render_submap_field(
-                sm,
-                node_scans,
-                poses,
-                cfg,
-                settings.max_usable_range_m,
-                settings.sensor,
-                settings.limits,
-            )?;
+            let (_, field) = render_submap_field(sm, node_scans, poses, cfg, settings)?;
             Ok((sm.first..=sm.last)
                 .map(|k| {
                     let hits =

@@ -2,9 +2,10 @@
 //! into its own grid, and the precomputed grids a closure search runs on (Hess 2016,
 //! sec. III-B and V-B).
 
+use super::closures::SensorSettings;
 use super::config::BackendConfig;
 use crate::geometry::Pose2;
-use crate::grid::{CellIndex, LogOddsConfig, MapLimits, TiledGrid};
+use crate::grid::{CellIndex, TiledGrid};
 use crate::log::Scan;
 use crate::matching::{FieldConfig, LikelihoodField, PrecomputedGrids};
 use crate::render::{render_scans, RenderConfig, RenderError};
@@ -56,19 +57,9 @@ pub fn render_submap(
     node_scans: &[&Scan],
     nodes: &[(usize, Pose2)],
     cfg: &BackendConfig,
-    max_usable_range_m: f64,
-    sensor: LogOddsConfig,
-    limits: MapLimits,
+    settings: &SensorSettings,
 ) -> Result<SubmapGrids, RenderError> {
-    let (grid, field) = render_submap_field(
-        submap,
-        node_scans,
-        nodes,
-        cfg,
-        max_usable_range_m,
-        sensor,
-        limits,
-    )?;
+    let (grid, field) = render_submap_field(submap, node_scans, nodes, cfg, settings)?;
     let patch = match grid.known_bounds() {
         Some((lo, hi)) => {
             let m = field.radius_cells();
@@ -90,15 +81,13 @@ pub fn render_submap_field(
     node_scans: &[&Scan],
     nodes: &[(usize, Pose2)],
     cfg: &BackendConfig,
-    max_usable_range_m: f64,
-    sensor: LogOddsConfig,
-    limits: MapLimits,
+    settings: &SensorSettings,
 ) -> Result<(TiledGrid, LikelihoodField), RenderError> {
     let render_cfg = RenderConfig {
         resolution_m: cfg.resolution_m,
-        max_usable_range_m,
-        sensor,
-        limits,
+        max_usable_range_m: settings.max_usable_range_m,
+        sensor: settings.sensor,
+        limits: settings.limits,
     };
     let grid = render_scans(
         nodes[submap.first..=submap.last]
