@@ -11,8 +11,9 @@ use crate::grid::TiledGrid;
 use crate::log::{LogError, Scan, Scans};
 use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
 use crate::render::{render_map, render_scans, MapRenderer, RenderConfig, RenderError};
+use nalgebra::Matrix3;
 use rayon::prelude::*;
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -351,7 +352,23 @@ pub fn map_log_cancellable(
             .iter()
             .map(|(i, _)| blind_at.contains(i))
             .collect();
-        let out = close_loops(&node_scans, &processed, &blind, &cfg.backend, &settings)?;
+        let covariance_at: HashMap<usize, Matrix3<f64>> = stats
+            .iter()
+            // Symmetric, so reading the rows as columns (nalgebra's `From`) is the same.
+            .filter_map(|s| Some((s.scan_index, Matrix3::from(s.step_covariance?))))
+            .collect();
+        let step_covariance: Vec<Option<Matrix3<f64>>> = processed
+            .iter()
+            .map(|(i, _)| covariance_at.get(i).copied())
+            .collect();
+        let out = close_loops(
+            &node_scans,
+            &processed,
+            &blind,
+            &step_covariance,
+            &cfg.backend,
+            &settings,
+        )?;
         if out.changed {
             (by_odometry, poses) = poses_from_odometry(&odometry, &out.processed);
             if cfg.refine.enabled {

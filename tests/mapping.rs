@@ -925,3 +925,56 @@ fn a_laser_that_drops_out_for_eight_metres_is_bridged_on_the_odometry() {
     assert!(bridged < 0.07, "ATE {bridged} m");
     assert!(as_sampled > 1.5 * bridged, "sampled: ATE {as_sampled} m");
 }
+
+#[test]
+fn the_particles_scatter_over_a_step_follows_the_filters_own_error_on_that_step() {
+    // Each particle draws its own motion sample and climbs on its own map, so where they
+    // end scatters by as much as the scan leaves the step open (StepStats::step_covariance).
+    // On the bundled loop (filter alone, seed 0) that scatter should be the size of the
+    // filter's actual error on the step against the truth, and larger where the error is.
+    let b = bundled("loop");
+    let mut cfg = MapperConfig::default();
+    cfg.backend.enabled = false;
+    cfg.refine.enabled = false;
+    let (out, _) = map_bundled(&b, &cfg);
+    assert_eq!(b.truth.len(), b.scans.len());
+    let scatter: std::collections::HashMap<usize, [[f64; 3]; 3]> = out
+        .stats
+        .iter()
+        .filter_map(|s| Some((s.scan_index, s.step_covariance?)))
+        .collect();
+    // (heading scatter, heading error, along-step scatter, along-step error) per step.
+    let mut steps: Vec<[f64; 4]> = Vec::new();
+    for w in out.processed.windows(2) {
+        let ((i, a), (j, c)) = (w[0], w[1]);
+        let Some(cov) = scatter.get(&j) else { continue };
+        let e = b.truth[i].1.between(b.truth[j].1).between(a.between(c));
+        steps.push([cov[2][2].sqrt(), e.theta.abs(), cov[0][0].sqrt(), e.x.abs()]);
+    }
+    assert!(steps.len() > 150, "{} steps with a scatter", steps.len());
+    let rms = |v: &[[f64; 4]], c: usize| {
+        (v.iter().map(|s| s[c] * s[c]).sum::<f64>() / v.len() as f64).sqrt()
+    };
+    let heading = rms(&steps, 1) / rms(&steps, 0);
+    let along = rms(&steps, 3) / rms(&steps, 2);
+    eprintln!(
+        "loop, {} steps: heading error {:.5} rad RMS over scatter {:.5} ({heading:.2}), \
+         along-step {:.4} m over {:.4} ({along:.2})",
+        steps.len(),
+        rms(&steps, 1),
+        rms(&steps, 0),
+        rms(&steps, 3),
+        rms(&steps, 2)
+    );
+    assert!((0.5..2.5).contains(&heading), "heading ratio {heading}");
+    assert!((0.5..2.5).contains(&along), "along-step ratio {along}");
+    // The steps of larger heading scatter have the larger heading errors.
+    steps.sort_by(|p, q| p[0].total_cmp(&q[0]));
+    let (low, high) = steps.split_at(steps.len() / 2);
+    assert!(
+        rms(high, 1) > 1.3 * rms(low, 1),
+        "heading error {:.5} rad where the scatter is high, {:.5} where it is low",
+        rms(high, 1),
+        rms(low, 1)
+    );
+}

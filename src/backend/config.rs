@@ -53,6 +53,23 @@ pub struct BackendConfig {
     pub sequential_sigma_m: f64,
     /// ... and in heading, radians.
     pub sequential_sigma_rad: f64,
+    /// Whether each consecutive edge takes its information from the filter's own
+    /// uncertainty about that step, the scatter of the particles' matched steps
+    /// (`StepStats::step_covariance`), instead of `sequential_sigma_m` and
+    /// `sequential_sigma_rad`: stiff where the scans pinned the pose, soft where they did
+    /// not. Steps without a scatter (fewer than three particles matched) keep the fixed
+    /// sigmas.
+    pub sequential_from_spread: bool,
+    /// The scatter's standard deviations are multiplied by this before use.
+    pub spread_scale: f64,
+    /// Whether the submap edges into a node take that node's consecutive edge's
+    /// information (from the scatter) rather than the fixed sigmas.
+    pub submap_edges_from_spread: bool,
+    /// Added in quadrature to the scatter's standard deviation in x and y, metres: what the
+    /// particles share and so cannot show (their maps are built from the same scans).
+    pub spread_floor_m: f64,
+    /// ... and in heading, radians.
+    pub spread_floor_rad: f64,
     /// Standard deviation of a loop closure, metres.
     pub closure_sigma_m: f64,
     /// ... and in heading, radians.
@@ -102,6 +119,11 @@ impl Default for BackendConfig {
             submap_edges: true,
             sequential_sigma_m: 0.05,
             sequential_sigma_rad: 0.01,
+            sequential_from_spread: false,
+            spread_scale: 1.0,
+            submap_edges_from_spread: true,
+            spread_floor_m: 0.01,
+            spread_floor_rad: 0.002,
             closure_sigma_m: 0.05,
             closure_sigma_rad: 0.02,
             loss: RobustLoss::Cauchy,
@@ -169,6 +191,9 @@ impl BackendConfig {
         }
         pos("sequential_sigma_m", self.sequential_sigma_m, 100.0)?;
         pos("sequential_sigma_rad", self.sequential_sigma_rad, 10.0)?;
+        pos("spread_scale", self.spread_scale, 1000.0)?;
+        pos("spread_floor_m", self.spread_floor_m, 100.0)?;
+        pos("spread_floor_rad", self.spread_floor_rad, 10.0)?;
         pos("closure_sigma_m", self.closure_sigma_m, 100.0)?;
         pos("closure_sigma_rad", self.closure_sigma_rad, 10.0)?;
         pos("loss_scale", self.loss_scale, 1e6)?;

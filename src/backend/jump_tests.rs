@@ -134,7 +134,7 @@ fn a_dead_reckoned_step_carries_the_odometrys_noise_and_no_submap_edge_spans_it(
         },
     );
     assert_eq!(submaps.len(), 1);
-    chain.add_submap_edges(&submaps, info, &blind);
+    chain.add_submap_edges(&submaps, |_| info, &blind);
     let spans = chain
         .edges
         .iter()
@@ -143,4 +143,50 @@ fn a_dead_reckoned_step_carries_the_odometrys_noise_and_no_submap_edge_spans_it(
         .count();
     assert_eq!(spans, 0);
     assert!(chain.edges.iter().any(|e| e.kind == EdgeKind::Submap));
+}
+
+#[test]
+fn the_scatter_of_a_turning_step_is_turned_into_the_frame_of_the_edge_error() {
+    // Node 1 is a quarter turn on the spot from node 0, node 2 a step on from node 1.
+    let poses = [
+        Pose2::new(0.0, 0.0, 0.0),
+        Pose2::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        Pose2::new(0.0, 1.0, std::f64::consts::FRAC_PI_2),
+    ];
+    let fixed = diagonal_information(0.05, 0.01);
+    let mut chain = PoseGraph::chain(&poses, fixed);
+    // The particles scattered 2 cm along node 0's x (and little else) on the turn; no
+    // scatter is known for the second step.
+    let c = Matrix3::from_diagonal(&Vector3::new(4e-4, 1e-8, 1e-8));
+    let cfg = BackendConfig {
+        spread_scale: 1.0,
+        spread_floor_m: 1e-4,
+        spread_floor_rad: 1e-4,
+        ..Default::default()
+    };
+    information_from_spread(&mut chain, &[None, Some(c), None], &[false; 3], &cfg);
+    let info = chain.edges[0].information;
+    // Node 0's x is node 1's -y: the soft direction is y in the edge's error.
+    let floor2 = 1e-8;
+    assert!(
+        (info[(1, 1)] - 1.0 / (4e-4 + floor2)).abs() < 1e-6 * info[(1, 1)],
+        "{info}"
+    );
+    assert!(
+        (info[(0, 0)] - 1.0 / (1e-8 + floor2)).abs() < 1e-6 * info[(0, 0)],
+        "{info}"
+    );
+    assert!(info[(0, 1)].abs() < 1e-6 * info[(0, 0)]);
+    assert!((info[(2, 2)] - 1.0 / (1e-8 + floor2)).abs() < 1e-6 * info[(2, 2)]);
+    // Without a scatter the edge keeps its information.
+    assert_eq!(chain.edges[1].information, fixed);
+    // The scale multiplies the standard deviations.
+    let mut twice = PoseGraph::chain(&poses, fixed);
+    let cfg2 = BackendConfig {
+        spread_scale: 2.0,
+        ..cfg
+    };
+    information_from_spread(&mut twice, &[None, Some(c), None], &[false; 3], &cfg2);
+    let soft = twice.edges[0].information[(1, 1)];
+    assert!((soft - 1.0 / (16e-4 + floor2)).abs() < 1e-6 * soft);
 }

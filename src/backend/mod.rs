@@ -24,8 +24,8 @@ pub use degeneracy::{
 };
 pub use pose_graph::{diagonal_information, edge_chi2, edge_error, Edge, EdgeKind, PoseGraph};
 pub use solver::{
-    optimize, solve_rejecting_outliers, total_cost, RobustLoss, RobustSolution, SolveReport,
-    SolverConfig, SolverError,
+    optimize, solve_rejecting_outliers, solve_with_fallback, total_cost, RobustLoss,
+    RobustSolution, SolveReport, SolverConfig, SolverError,
 };
 pub use submaps::{render_submap, render_submap_field, split_into_submaps, Submap, SubmapGrids};
 
@@ -104,6 +104,9 @@ pub struct BackendStats {
     /// Groups of closures the first solve rejected and then kept together: each asked
     /// for the same correction into one submap, and the graph could take them.
     pub groups_accepted: usize,
+    /// Of those, the groups kept only with the chain over their loop at the fixed sigmas
+    /// (`sequential_from_spread`: the particles' scatter was too confident there).
+    pub groups_softened: usize,
     /// Every closure found.
     pub closures: Vec<ClosureRecord>,
     /// Robust cost of the final graph at the filter's poses.
@@ -207,6 +210,43 @@ fn motion_information(
     ))
 }
 
+/// Every consecutive edge into a node with a step covariance (`step_covariance[k]`, the
+/// scatter of the particles' matched steps into node `k`, x and y in the previous node's
+/// frame) takes its information from it: the covariance with its standard deviations
+/// scaled by `spread_scale`, turned into the frame the edge's error is expressed in (the
+/// measured step's end), plus the floors in quadrature. A node without one, or flagged in
+/// `keep` (a jump, a flagged stretch, a blind scan: its edge says what the odometry
+/// says), keeps what the edge has.
+pub fn information_from_spread(
+    chain: &mut PoseGraph,
+    step_covariance: &[Option<Matrix3<f64>>],
+    keep: &[bool],
+    cfg: &BackendConfig,
+) {
+    let floor = Matrix3::from_diagonal(&Vector3::new(
+        cfg.spread_floor_m.powi(2),
+        cfg.spread_floor_m.powi(2),
+        cfg.spread_floor_rad.powi(2),
+    ));
+    for edge in chain.edges.iter_mut() {
+        if edge.kind != EdgeKind::Sequential || keep.get(edge.to).copied().unwrap_or(false) {
+            continue;
+        }
+        let Some(Some(c)) = step_covariance.get(edge.to) else {
+            continue;
+        };
+        // The edge's error is the measurement's inverse composed with the estimate's
+        // step: a step perturbed by (dt, dθ) in the previous node's frame errs by
+        // (R(-θ) dt, dθ), θ the measured step's heading.
+        let (s, co) = edge.measurement.theta.sin_cos();
+        let j = Matrix3::new(co, s, 0.0, -s, co, 0.0, 0.0, 0.0, 1.0);
+        let cov = j * c * j.transpose() * cfg.spread_scale.powi(2) + floor;
+        if let Some(info) = cov.try_inverse() {
+            edge.information = (info + info.transpose()) * 0.5;
+        }
+    }
+}
+
 /// The consecutive edges of `chain` into the nodes flagged in `nodes` (a node past its
 /// end is not flagged).
 fn sequential_edges_into<'a>(
@@ -224,11 +264,14 @@ fn sigmas(edge: &Edge, nodes: &[Pose2]) -> f64 {
 
 /// Runs the back end on the filter's processed poses `processed` (`(scan index, pose)`,
 /// in scan order); `node_scans[k]` is the scan of `processed[k]`, `blind[k]` whether the
-/// filter dead-reckoned there (see [`loosen_blind`]; an empty slice for none).
+/// filter dead-reckoned there (see [`loosen_blind`]; an empty slice for none), and
+/// `step_covariance[k]` the scatter of the particles' steps into it (see
+/// [`information_from_spread`]; an empty slice for none).
 pub fn close_loops(
     node_scans: &[&Scan],
     processed: &[(usize, Pose2)],
     blind: &[bool],
+    step_covariance: &[Option<Matrix3<f64>>],
     cfg: &BackendConfig,
     settings: &SensorSettings,
 ) -> Result<BackendOutput, BackendError> {
@@ -295,16 +338,37 @@ pub fn close_loops(
     loosen_blind(&mut chain, &odometry, blind, &settings.motion, cfg);
     stats.jumps = jumps.iter().filter(|&&j| j).count();
     stats.blind_nodes = blind.iter().filter(|&&b| b).count();
+    // Submap edges would hold a jump or a dead-reckoned stretch as rigid as the rest; the
+    // scatter's information is not used there either.
+    let breaks: Vec<bool> = (0..jumps.len())
+        .map(|k| {
+            jumps[k]
+                || unconstrained.get(k).copied().unwrap_or(false)
+                || blind.get(k).copied().unwrap_or(false)
+        })
+        .collect();
+    // With the scatter's information, the chain at the fixed sigmas stays beside it as
+    // the fallback the closure groups can ask for (`solve_with_fallback`).
+    let mut spread_chain = cfg.sequential_from_spread.then(|| {
+        let mut c = chain.clone();
+        information_from_spread(&mut c, step_covariance, &breaks, cfg);
+        c
+    });
     if cfg.submap_edges {
-        // Submap edges would hold a jump or a dead-reckoned stretch as rigid as the rest.
-        let breaks: Vec<bool> = (0..jumps.len())
-            .map(|k| {
-                jumps[k]
-                    || unconstrained.get(k).copied().unwrap_or(false)
-                    || blind.get(k).copied().unwrap_or(false)
-            })
-            .collect();
-        chain.add_submap_edges(&submaps, sequential_info, &breaks);
+        chain.add_submap_edges(&submaps, |_| sequential_info, &breaks);
+        if let Some(c) = &mut spread_chain {
+            // Each node is held in its submaps as firmly as the filter placed its scan:
+            // the information of the consecutive edge into it.
+            let mut node_information = vec![sequential_info; c.nodes.len()];
+            if cfg.submap_edges_from_spread {
+                for e in c.edges.iter().filter(|e| e.kind == EdgeKind::Sequential) {
+                    if let Some(info) = node_information.get_mut(e.to) {
+                        *info = e.information;
+                    }
+                }
+            }
+            c.add_submap_edges(&submaps, |k| node_information[k], &breaks);
+        }
     }
     let closure_info = diagonal_information(cfg.closure_sigma_m, cfg.closure_sigma_rad);
     let closure_edges: Vec<Edge> = found
@@ -326,8 +390,13 @@ pub fn close_loops(
         loss_scale: cfg.loss_scale,
     };
     // 4. Solve; reject the closures the solution still disagrees with; solve again.
-    let solution = solve_rejecting_outliers(
-        &chain,
+    let (primary, fallback) = match &spread_chain {
+        Some(c) => (c, Some(&chain)),
+        None => (&chain, None),
+    };
+    let solution = solve_with_fallback(
+        primary,
+        fallback,
         &closure_edges,
         &solver_cfg,
         cfg.outlier_sigmas,
@@ -335,6 +404,7 @@ pub fn close_loops(
     )?;
     stats.solver_iterations = solution.iterations;
     stats.groups_accepted = solution.groups_accepted;
+    stats.groups_softened = solution.groups_softened;
     let RobustSolution {
         nodes: optimised,
         kept: keep,

@@ -82,7 +82,7 @@ impl PoseGraph {
     pub fn add_submap_edges(
         &mut self,
         submaps: &[Submap],
-        information: Matrix3<f64>,
+        information: impl Fn(usize) -> Matrix3<f64>,
         jumps: &[bool],
     ) {
         // jumps_up_to[k]: jumps at nodes 0..=k.
@@ -108,7 +108,7 @@ impl PoseGraph {
                         from: anchor,
                         to: node,
                         measurement: self.nodes[anchor].between(self.nodes[node]),
-                        information,
+                        information: information(node),
                         kind: EdgeKind::Submap,
                     });
                 }

@@ -269,6 +269,9 @@ pub struct RobustSolution {
     /// Groups of closures the first solve rejected and that were then accepted together
     /// (see [`solve_rejecting_outliers`]).
     pub groups_accepted: usize,
+    /// Of those, the groups accepted only once the chain's edges over their loop took the
+    /// fallback chain's information (see [`solve_with_fallback`]).
+    pub groups_softened: usize,
 }
 
 /// Solves `chain` plus `closures`; then rejects every closure whose error at the solution
@@ -293,7 +296,27 @@ pub fn solve_rejecting_outliers(
     outlier_sigmas: f64,
     min_group: usize,
 ) -> Result<RobustSolution, SolverError> {
-    let with = |keep: &[bool], start: &[Pose2]| {
+    solve_with_fallback(chain, None, closures, cfg, outlier_sigmas, min_group)
+}
+
+/// [`solve_rejecting_outliers`], with a second opinion on the chain: `fallback` has the
+/// same nodes and edges as `chain` (in the same order) with other information. A group
+/// of closures that the graph cannot take is tried once more with the chain's edges over
+/// its loop (both ends between the group's anchor and its last node) at the fallback's
+/// information, and kept, with that chain from then on, when the graph then takes it.
+/// Several matches agreeing on a correction the chain's information rules out say that
+/// information was too confident there.
+pub fn solve_with_fallback(
+    chain: &PoseGraph,
+    fallback: Option<&PoseGraph>,
+    closures: &[super::pose_graph::Edge],
+    cfg: &SolverConfig,
+    outlier_sigmas: f64,
+    min_group: usize,
+) -> Result<RobustSolution, SolverError> {
+    let fallback = fallback.filter(|f| f.edges.len() == chain.edges.len());
+    let mut chain = chain.clone();
+    let with = |chain: &PoseGraph, keep: &[bool], start: &[Pose2]| {
         let mut g = chain.clone();
         g.nodes = start.to_vec();
         g.edges.extend(
@@ -313,11 +336,12 @@ pub fn solve_rejecting_outliers(
         report: None,
         iterations: 0,
         groups_accepted: 0,
+        groups_softened: 0,
     };
     if closures.is_empty() {
         return Ok(out);
     }
-    let g = with(&keep, &chain.nodes);
+    let g = with(&chain, &keep, &chain.nodes);
     let (nodes, report) = optimize(&g, cfg)?;
     out.iterations += report.iterations;
     let fits = |e: &super::pose_graph::Edge, at: &[Pose2]| {
@@ -340,16 +364,18 @@ pub fn solve_rejecting_outliers(
     };
     // The least-squares solution with the closures `keep` names, from the filter's
     // poses, when every one of them then fits.
-    let mut fitting = |keep: &[bool]| -> Result<Option<Vec<Pose2>>, SolverError> {
-        let (trial, r) = optimize(&with(keep, &chain.nodes), &least_squares)?;
-        out.iterations += r.iterations;
-        let all_fit = closures
-            .iter()
-            .zip(keep)
-            .all(|(e, &k)| !k || fits(e, &trial));
-        Ok(all_fit.then_some(trial))
-    };
+    let mut fitting =
+        |chain: &PoseGraph, keep: &[bool]| -> Result<Option<Vec<Pose2>>, SolverError> {
+            let (trial, r) = optimize(&with(chain, keep, &chain.nodes), &least_squares)?;
+            out.iterations += r.iterations;
+            let all_fit = closures
+                .iter()
+                .zip(keep)
+                .all(|(e, &k)| !k || fits(e, &trial));
+            Ok(all_fit.then_some(trial))
+        };
     let mut groups_accepted = 0;
+    let mut groups_softened = 0;
     let mut start = nodes;
     let mut anchors: Vec<usize> = closures
         .iter()
@@ -360,7 +386,7 @@ pub fn solve_rejecting_outliers(
     anchors.sort_unstable();
     anchors.dedup();
     for anchor in anchors {
-        let group = consistent_group(chain, closures, &keep, anchor, outlier_sigmas);
+        let group = consistent_group(&chain, closures, &keep, anchor, outlier_sigmas);
         let mut nodes_in: Vec<usize> = group.iter().map(|&k| closures[k].to).collect();
         nodes_in.sort_unstable();
         nodes_in.dedup();
@@ -371,10 +397,18 @@ pub fn solve_rejecting_outliers(
         for &k in &group {
             trial_keep[k] = true;
         }
-        if let Some(trial) = fitting(&trial_keep)? {
+        if let Some(trial) = fitting(&chain, &trial_keep)? {
             keep = trial_keep;
             start = trial;
             groups_accepted += 1;
+        } else if let Some(soft) = fallback {
+            let last = nodes_in.last().copied().unwrap_or(anchor);
+            let softened = soften_span(&chain, soft, anchor, last);
+            if let Some(trial) = fitting(&softened, &trial_keep)? {
+                (chain, keep, start) = (softened, trial_keep, trial);
+                groups_accepted += 1;
+                groups_softened += 1;
+            }
         }
     }
     if groups_accepted > 0 {
@@ -388,12 +422,13 @@ pub fn solve_rejecting_outliers(
             more[k] = more[k] || fits(e, &start);
         }
         if more != keep {
-            if let Some(trial) = fitting(&more)? {
+            if let Some(trial) = fitting(&chain, &more)? {
                 (keep, start) = (more, trial);
             }
         }
         out.groups_accepted = groups_accepted;
-        let g = with(&keep, &chain.nodes);
+        out.groups_softened = groups_softened;
+        let g = with(&chain, &keep, &chain.nodes);
         out.report = Some(SolveReport {
             iterations: 0,
             initial_cost: total_cost(&g, &chain.nodes, cfg),
@@ -405,12 +440,25 @@ pub fn solve_rejecting_outliers(
     }
     out.kept = keep.clone();
     if keep.iter().any(|&k| k) {
-        let g = with(&keep, &chain.nodes);
+        let g = with(&chain, &keep, &chain.nodes);
         let (nodes, report) = optimize(&g, cfg)?;
         out.iterations += report.iterations;
         (out.graph, out.nodes, out.report) = (g, nodes, Some(report));
     }
     Ok(out)
+}
+
+/// `chain` with the information of every edge whose two nodes lie in `first..=last` taken
+/// from the same edge of `fallback`.
+fn soften_span(chain: &PoseGraph, fallback: &PoseGraph, first: usize, last: usize) -> PoseGraph {
+    let mut out = chain.clone();
+    for (e, f) in out.edges.iter_mut().zip(&fallback.edges) {
+        let inside = |n: usize| (first..=last).contains(&n);
+        if inside(e.from) && inside(e.to) {
+            e.information = f.information;
+        }
+    }
+    out
 }
 
 /// The largest set of the closures into `anchor` that `keep` rejects and that ask for the

@@ -190,7 +190,7 @@ fn submap_edges_keep_a_slightly_wrong_closure_from_bending_an_exact_loop() {
         let info = diagonal_information(0.05, 0.01);
         let mut g = PoseGraph::chain(&truth, info);
         if with_submap_edges {
-            g.add_submap_edges(&submaps, info, &[]);
+            g.add_submap_edges(&submaps, |_| info, &[]);
         }
         g.add_closure(0, last, closure, diagonal_information(0.05, 0.02));
         let (nodes, _) = optimize(&g, &cfg(RobustLoss::Cauchy)).unwrap();
@@ -220,7 +220,7 @@ fn submap_edges_tie_each_node_to_its_own_and_the_previous_anchor() {
     assert!(submaps.len() >= 4);
     let mut g = PoseGraph::chain(&poses, diagonal_information(0.05, 0.01));
     let chained = g.edges.len();
-    g.add_submap_edges(&submaps, diagonal_information(0.05, 0.01), &[]);
+    g.add_submap_edges(&submaps, |_| diagonal_information(0.05, 0.01), &[]);
     let added: Vec<&Edge> = g.edges[chained..].iter().collect();
     for (s, sm) in submaps.iter().enumerate() {
         for node in sm.first..=sm.last {
@@ -356,4 +356,51 @@ fn closures_that_ask_for_one_correction_form_a_group_and_an_odd_one_does_not() {
         consistent_group(&chain, &closures, &keep, 0, 3.0),
         vec![0, 2]
     );
+}
+
+/// The loop of the group test, its chain's information ten times too confident (0.001 rad
+/// a step against a drift of 0.01): the four agreeing closures of the return are more
+/// than the chain can take, and they stay rejected. With the chain at 0.01 rad as the
+/// fallback, the group's loop takes that information, the group is kept and the loop
+/// closes; a look-alike group that the fallback cannot take either stays rejected.
+#[test]
+fn a_group_the_confident_chain_cannot_take_is_kept_with_the_fallback_over_its_loop() {
+    let truth = square_loop(10);
+    let start = drifted(&truth, 0.01, 1.0);
+    let last = truth.len() - 1;
+    let before = max_error(&start, &truth);
+    let confident = PoseGraph::chain(&start, diagonal_information(0.005, 0.001));
+    let fallback = PoseGraph::chain(&start, diagonal_information(0.05, 0.01));
+    let closures = true_closures(
+        &truth,
+        0,
+        &[last - 3, last - 2, last - 1, last],
+        Pose2::IDENTITY,
+    );
+    let cauchy = cfg(RobustLoss::Cauchy);
+    let alone = solve_rejecting_outliers(&confident, &closures, &cauchy, 3.0, 3).unwrap();
+    assert_eq!(alone.kept, vec![false; 4]);
+    assert_eq!(alone.groups_accepted, 0);
+    let sol = solve_with_fallback(&confident, Some(&fallback), &closures, &cauchy, 3.0, 3).unwrap();
+    assert_eq!(sol.kept, vec![true; 4]);
+    assert_eq!((sol.groups_accepted, sol.groups_softened), (1, 1));
+    let after = max_error(&sol.nodes, &truth);
+    assert!(after < 0.05 * before, "max error {before} -> {after}");
+    // The graph solved is the fallback's over the loop: every chain edge from node 0 to
+    // the last closure's node.
+    assert!(sol
+        .graph
+        .edges
+        .iter()
+        .filter(|e| e.kind == EdgeKind::Sequential)
+        .all(|e| e.information == fallback.edges[0].information));
+    // Three closures 3 m wrong against the exact chain: no information of the fallback's
+    // makes them fit.
+    let exact = PoseGraph::chain(&truth, diagonal_information(0.005, 0.001));
+    let exact_fallback = PoseGraph::chain(&truth, diagonal_information(0.02, 0.005));
+    let wrong = true_closures(&truth, 5, &[24, 25, 26], Pose2::new(3.0, 0.0, 0.0));
+    let sol = solve_with_fallback(&exact, Some(&exact_fallback), &wrong, &cauchy, 3.0, 3).unwrap();
+    assert_eq!(sol.kept, vec![false; 3]);
+    assert_eq!(sol.groups_softened, 0);
+    assert!(max_error(&sol.nodes, &truth) < 1e-9);
 }

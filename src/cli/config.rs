@@ -248,6 +248,24 @@ pub struct BackendFlags {
     /// ... in heading, radians (default 0.01).
     #[arg(long, value_name = "RAD")]
     pub sequential_sigma_angle: Option<f64>,
+    /// Consecutive edges take their information from the scatter of the particles'
+    /// matched steps instead of the fixed sigmas above (README, "The chain's information
+    /// from the particles' scatter").
+    #[arg(long)]
+    pub sequential_from_spread: bool,
+    /// Submap edges keep the fixed sigmas, not the information of the consecutive edge
+    /// into their node.
+    #[arg(long)]
+    pub no_submap_edges_from_spread: bool,
+    /// Multiplier on the scatter's standard deviations (default 1).
+    #[arg(long, value_name = "X")]
+    pub spread_scale: Option<f64>,
+    /// Added in quadrature to the scatter in x and y, metres (default 0.01).
+    #[arg(long, value_name = "M")]
+    pub spread_floor: Option<f64>,
+    /// ... in heading, radians (default 0.002).
+    #[arg(long, value_name = "RAD")]
+    pub spread_floor_angle: Option<f64>,
     /// Std. dev. of loop-closure edges, metres (default 0.05).
     #[arg(long, value_name = "M")]
     pub closure_sigma: Option<f64>,
@@ -355,6 +373,21 @@ impl BackendFlags {
         }
         if let Some(v) = self.sequential_sigma_angle {
             b.sequential_sigma_rad = v;
+        }
+        if self.sequential_from_spread {
+            b.sequential_from_spread = true;
+        }
+        if self.no_submap_edges_from_spread {
+            b.submap_edges_from_spread = false;
+        }
+        if let Some(v) = self.spread_scale {
+            b.spread_scale = v;
+        }
+        if let Some(v) = self.spread_floor {
+            b.spread_floor_m = v;
+        }
+        if let Some(v) = self.spread_floor_angle {
+            b.spread_floor_rad = v;
         }
         if let Some(v) = self.closure_sigma {
             b.closure_sigma_m = v;
@@ -468,6 +501,14 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("backend.submap_edges", "--no-submap-edges"),
     ("backend.sequential_sigma_m", "--sequential-sigma"),
     ("backend.sequential_sigma_rad", "--sequential-sigma-angle"),
+    ("backend.sequential_from_spread", "--sequential-from-spread"),
+    (
+        "backend.submap_edges_from_spread",
+        "--no-submap-edges-from-spread",
+    ),
+    ("backend.spread_scale", "--spread-scale"),
+    ("backend.spread_floor_m", "--spread-floor"),
+    ("backend.spread_floor_rad", "--spread-floor-angle"),
     ("backend.closure_sigma_m", "--closure-sigma"),
     ("backend.closure_sigma_rad", "--closure-sigma-angle"),
     ("backend.loss", "--closure-loss"),

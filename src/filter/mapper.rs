@@ -11,13 +11,14 @@ use super::particle::Particle;
 use super::resampling::{low_variance_resample, neff, normalized_weights};
 use super::trajectory::Trajectory;
 use super::wide_search::{WideOutcome, WideSearch};
-use crate::geometry::{Point2, Pose2};
+use crate::geometry::{wrap_angle, Point2, Pose2};
 use crate::grid::{GridError, GridGeometry, InsertScratch, TiledGrid, WorldBeam};
 use crate::log::Scan;
 use crate::matching::{
     hill_climb, scan_log_likelihood, scan_score, LikelihoodField, MatchResult, MatcherConfig,
     PreparedScan,
 };
+use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_pcg::Pcg64Mcg;
@@ -110,7 +111,18 @@ pub struct StepStats {
     /// Number of distinct ancestors the particles have `LINEAGE_HORIZON` processed scans
     /// back: 1 means they all descend from one particle of that time (depletion).
     pub lineages: usize,
+    /// Covariance of the particles' matched steps (each particle's pose seen from its own
+    /// pose at the previous processed scan: x, y in metres and θ in radians, in that
+    /// previous pose's frame), over the particles whose match was not blind; `None` with
+    /// fewer than [`MIN_STEP_COVARIANCE_PARTICLES`] of them. Each particle drew its own
+    /// motion sample and climbed to its own mode on its own map, so the scatter of where
+    /// they ended is the filter's uncertainty about that step: a few millimetres where the
+    /// scan pins the pose, the motion noise along a corridor the scan cannot fix.
+    pub step_covariance: Option<[[f64; 3]; 3]>,
 }
+
+/// The fewest non-blind particles [`StepStats::step_covariance`] is computed from.
+pub const MIN_STEP_COVARIANCE_PARTICLES: usize = 3;
 
 /// How many processed scans back [`StepStats::lineages`] looks.
 pub const LINEAGE_HORIZON: usize = 20;
@@ -125,6 +137,8 @@ struct StepResult {
     /// The matched pose seen from the noise-free prediction, unless blind.
     delta: Option<Pose2>,
     sigmas: Option<[f64; 3]>,
+    /// The particle's pose seen from its pose at the previous processed scan.
+    matched_step: Pose2,
 }
 
 /// How often (in processed scans) [`StepStats::map_bytes`] is measured.
@@ -166,6 +180,34 @@ fn stream(seed: u64, step: usize, slot: usize) -> Pcg64Mcg {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     Pcg64Mcg::seed_from_u64(z ^ (z >> 31))
+}
+
+/// Sample covariance of `steps` (x, y, θ; θ about the mean heading, wrapped), `None` for
+/// fewer than [`MIN_STEP_COVARIANCE_PARTICLES`]: see [`StepStats::step_covariance`].
+fn step_covariance(steps: &[Pose2]) -> Option<[[f64; 3]; 3]> {
+    if steps.len() < MIN_STEP_COVARIANCE_PARTICLES {
+        return None;
+    }
+    let n = steps.len() as f64;
+    let (sx, sy) = steps
+        .iter()
+        .fold((0.0, 0.0), |(x, y), s| (x + s.x, y + s.y));
+    // Mean heading as a circular mean, so that steps either side of ±π average right.
+    let (ss, sc) = steps.iter().fold((0.0, 0.0), |(a, b), s| {
+        (a + s.theta.sin(), b + s.theta.cos())
+    });
+    let mean = Vector3::new(sx / n, sy / n, ss.atan2(sc));
+    let mut c = Matrix3::zeros();
+    for s in steps {
+        let d = Vector3::new(s.x - mean.x, s.y - mean.y, wrap_angle(s.theta - mean.z));
+        c += d * d.transpose();
+    }
+    c /= n - 1.0;
+    Some([
+        [c[(0, 0)], c[(0, 1)], c[(0, 2)]],
+        [c[(1, 0)], c[(1, 1)], c[(1, 2)]],
+        [c[(2, 0)], c[(2, 1)], c[(2, 2)]],
+    ])
 }
 
 /// `restart_stuck_climbs`: a climb from the motion sample (`first`) that ends below the
@@ -414,6 +456,7 @@ impl Mapper {
             proposal_sigmas: None,
             spread_m: 0.0,
             lineages: 1,
+            step_covariance: None,
         };
         self.stats.push(s.clone());
         Ok(s)
@@ -553,6 +596,7 @@ impl Mapper {
                             (m.pose, l, None)
                         }
                     };
+                    let matched_step = prev.between(pose);
                     p.pose = pose;
                     p.log_weight += l;
                     p.accumulated_log_weight += l;
@@ -569,6 +613,7 @@ impl Mapper {
                         blind,
                         delta,
                         sigmas,
+                        matched_step,
                     })
                 },
             )
@@ -579,6 +624,7 @@ impl Mapper {
         let mut climb_restarts = 0usize;
         let mut blind_particles = 0usize;
         let mut deltas = Vec::with_capacity(n);
+        let mut matched_steps = Vec::with_capacity(n);
         let mut sigma_sum = [0.0f64; 3];
         for r in results {
             let r = r.map_err(|source| MapperError::Grid {
@@ -592,6 +638,9 @@ impl Mapper {
             climb_restarts += r.restarted as usize;
             blind_particles += r.blind as usize;
             deltas.push(r.delta);
+            if !r.blind {
+                matched_steps.push(r.matched_step);
+            }
             if let Some(s) = r.sigmas {
                 for (a, b) in sigma_sum.iter_mut().zip(s) {
                     *a += b;
@@ -657,6 +706,7 @@ impl Mapper {
             proposal_sigmas,
             spread_m,
             lineages,
+            step_covariance: step_covariance(&matched_steps),
         };
         self.stats.push(s.clone());
         Ok(s)
@@ -727,6 +777,25 @@ mod tests {
             ll_gain,
             prior.log_density(second) - prior.log_density(first),
         )
+    }
+
+    #[test]
+    fn step_covariance_is_the_sample_covariance_with_headings_wrapped_about_their_mean() {
+        assert_eq!(step_covariance(&[Pose2::IDENTITY; 2]), None);
+        // Headings straddling ±π: a naive mean would be 0 and the variance about π².
+        let pi = std::f64::consts::PI;
+        let steps = [
+            Pose2::new(1.0, 0.0, pi - 0.01),
+            Pose2::new(1.2, 0.1, -pi + 0.01),
+            Pose2::new(0.8, -0.1, pi),
+        ];
+        let c = step_covariance(&steps).expect("three steps");
+        // x: deviations 0, 0.2, -0.2 over n - 1 = 2.
+        assert!((c[0][0] - 0.04).abs() < 1e-12, "{c:?}");
+        assert!((c[1][1] - 0.01).abs() < 1e-12 && (c[0][1] - 0.02).abs() < 1e-12);
+        // θ: deviations -0.01, 0.01, 0.
+        assert!((c[2][2] - 1e-4).abs() < 1e-12, "{c:?}");
+        assert!((c[0][2] - 0.001).abs() < 1e-12 && c[2][0] == c[0][2]);
     }
 
     #[test]
