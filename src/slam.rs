@@ -13,7 +13,7 @@ use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
 use crate::render::{render_map, render_scans, MapRenderer, RenderConfig, RenderError};
 use nalgebra::Matrix3;
 use rayon::prelude::*;
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -342,24 +342,18 @@ pub fn map_log_cancellable(
             matcher: cfg.matcher,
             motion: cfg.motion,
         };
+        // Each node's step in the filter, by scan.
+        let step_at: HashMap<usize, &StepStats> = stats.iter().map(|s| (s.scan_index, s)).collect();
+        let at_node = |i: &usize| step_at.get(i).copied();
         // A node is blind where most particles' matches were: the scan saw nothing.
-        let blind_at: HashSet<usize> = stats
-            .iter()
-            .filter(|s| 2 * s.blind_particles >= cfg.particles)
-            .map(|s| s.scan_index)
-            .collect();
         let blind: Vec<bool> = processed
             .iter()
-            .map(|(i, _)| blind_at.contains(i))
+            .map(|(i, _)| at_node(i).is_some_and(|s| 2 * s.blind_particles >= cfg.particles))
             .collect();
-        let covariance_at: HashMap<usize, Matrix3<f64>> = stats
-            .iter()
-            // Symmetric, so reading the rows as columns (nalgebra's `From`) is the same.
-            .filter_map(|s| Some((s.scan_index, Matrix3::from(s.step_covariance?))))
-            .collect();
+        // Symmetric, so reading the rows as columns (nalgebra's `From`) is the same.
         let step_covariance: Vec<Option<Matrix3<f64>>> = processed
             .iter()
-            .map(|(i, _)| covariance_at.get(i).copied())
+            .map(|(i, _)| Some(Matrix3::from(at_node(i)?.step_covariance?)))
             .collect();
         let out = close_loops(
             &node_scans,

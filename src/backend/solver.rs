@@ -452,8 +452,8 @@ pub fn solve_with_fallback(
 /// from the same edge of `fallback`.
 fn soften_span(chain: &PoseGraph, fallback: &PoseGraph, first: usize, last: usize) -> PoseGraph {
     let mut out = chain.clone();
+    let inside = |n: usize| (first..=last).contains(&n);
     for (e, f) in out.edges.iter_mut().zip(&fallback.edges) {
-        let inside = |n: usize| (first..=last).contains(&n);
         if inside(e.from) && inside(e.to) {
             e.information = f.information;
         }
