@@ -391,6 +391,16 @@ fn errors_name_the_file_line_or_flag() {
             predicate::str::contains("--resample-threshold")
                 .and(predicate::str::contains("(0, 1]")),
         );
+    gridslam()
+        .args(["map", "-q", "--relocalisation-lost-fit", "0", "-o"])
+        .arg(tmp.path().join("o5"))
+        .arg(&log)
+        .assert()
+        .failure()
+        .stderr(
+            predicate::str::contains("--relocalisation-lost-fit")
+                .and(predicate::str::contains("backend.relocalisation_lost_fit")),
+        );
 }
 
 #[test]

@@ -868,6 +868,37 @@ fn the_plain_corridor_loop_folds_the_filter_alone_and_the_back_end_takes_the_odo
 }
 
 #[test]
+fn where_the_filter_relocalised_the_back_end_takes_the_motion_and_the_closures_take_the_rest() {
+    // Seed 3 of the plain corridor loop (README, "Steps where the filter relocalised"):
+    // as the robot comes back to the start, the filter's step at scan 2013 is 0.26 m
+    // longer than the robot drove, its correction of the west leg's drift onto the old
+    // map. Held as a step, it closes the loop by itself and the west leg keeps its 0.2 m
+    // error (measured: ATE 0.116 m, F1 0.61). On a map of the ten scans before it the
+    // scan fits 44 % worse at the filter's pose than at its match there; the edge takes
+    // that match's step (measured: ATE 0.068 m, F1 0.81).
+    let b = bundled("plain_corridor_loop");
+    let mut cfg = MapperConfig {
+        seed: 3,
+        ..MapperConfig::default()
+    };
+    let (out, e) = map_bundled(&b, &cfg);
+    let f1 = quality(&out.map.to_image(5), &b.world).f1;
+    let relocalised = out.backend.as_ref().unwrap().stats.relocalised_nodes;
+    cfg.backend.relocalisation_nodes = 0;
+    let (held, e_held) = map_bundled(&b, &cfg);
+    let f1_held = quality(&held.map.to_image(5), &b.world).f1;
+    eprintln!(
+        "plain corridor loop, seed 3: ATE {e:.4} m, F1 {f1:.3}, {relocalised} relocalised \
+         nodes; held as the filter's steps: ATE {e_held:.4} m, F1 {f1_held:.3}"
+    );
+    assert!(relocalised >= 1);
+    assert_eq!(held.backend.as_ref().unwrap().stats.relocalised_nodes, 0);
+    assert!(e < 0.09, "ATE {e} m");
+    assert!(e_held > e + 0.03, "ATE {e_held} m held against {e} m");
+    assert!(f1 > f1_held + 0.1, "F1 {f1} against {f1_held} held");
+}
+
+#[test]
 fn the_back_end_takes_a_plain_corridors_length_from_the_odometry() {
     // maps/corridor at the defaults: the filter's corridor is 13 % short (see the Gaussian
     // proposal's test above); the back end, finding that the scans along it fix nothing

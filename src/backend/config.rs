@@ -92,6 +92,13 @@ pub struct BackendConfig {
     /// take the odometry's step along it (see "A plain corridor on the 1 km loop" in the
     /// README). 0 turns it off.
     pub degenerate_ratio: f64,
+    /// Nodes before a node whose scans make the map its relocalisation test matches it on
+    /// (see "Steps where the filter relocalised" in the README). 0 turns the test off.
+    pub relocalisation_nodes: usize,
+    /// Where the filter's pose loses at least this share of the scan's fit on that map
+    /// (against the scan's best match there), the filter relocalised: the consecutive
+    /// edge takes the local match's step.
+    pub relocalisation_lost_fit: f64,
     /// Largest number of Levenberg–Marquardt iterations per solve.
     pub max_iterations: u32,
 }
@@ -131,6 +138,8 @@ impl Default for BackendConfig {
             outlier_sigmas: 3.0,
             min_group_closures: 3,
             degenerate_ratio: 0.15,
+            relocalisation_nodes: 10,
+            relocalisation_lost_fit: 0.4,
             max_iterations: 30,
         }
     }
@@ -205,6 +214,13 @@ impl BackendConfig {
             ));
         }
         non_neg("degenerate_ratio", self.degenerate_ratio, 1.0)?;
+        if self.relocalisation_nodes > 1000 {
+            return Err(format!(
+                "backend.relocalisation_nodes is {}, must lie in [0, 1000]",
+                self.relocalisation_nodes
+            ));
+        }
+        pos("relocalisation_lost_fit", self.relocalisation_lost_fit, 1.0)?;
         if self.max_iterations == 0 || self.max_iterations > 1000 {
             return Err(format!(
                 "backend.max_iterations is {}, must lie in [1, 1000]",

@@ -13,6 +13,7 @@ mod closures;
 mod config;
 mod degeneracy;
 mod pose_graph;
+mod relocalisation;
 mod solver;
 mod submaps;
 
@@ -23,6 +24,7 @@ pub use degeneracy::{
     weak_direction, weakest_ratio,
 };
 pub use pose_graph::{diagonal_information, edge_chi2, edge_error, Edge, EdgeKind, PoseGraph};
+pub use relocalisation::{relocalisations, LocalMatch};
 pub use solver::{
     optimize, solve_rejecting_outliers, solve_with_fallback, total_cost, RobustLoss,
     RobustSolution, SolveReport, SolverConfig, SolverError,
@@ -90,6 +92,11 @@ pub struct BackendStats {
     /// more than 3 σ of the motion noise; their edges are loosened and no submap edge
     /// crosses them.
     pub jumps: usize,
+    /// Nodes where the filter relocalised rather than moved: on a map of the scans just
+    /// before it, the scan fits far better elsewhere than at the filter's pose (see
+    /// [`relocalisations`]); their consecutive edges take that local match's step, and no
+    /// submap edge crosses them.
+    pub relocalised_nodes: usize,
     /// Nodes whose scan saw nothing (the filter dead-reckoned): their consecutive edges
     /// carry the odometry's noise and no submap edge spans them.
     pub blind_nodes: usize,
@@ -247,6 +254,28 @@ pub fn information_from_spread(
     }
 }
 
+/// The consecutive edge into every node with a local match in `local` (a relocalisation,
+/// see [`relocalisations`]) takes that match's step as its measurement, with the usual
+/// sequential `information`. Returns the nodes whose edge changed.
+pub fn take_local_steps(
+    chain: &mut PoseGraph,
+    local: &[Option<LocalMatch>],
+    information: Matrix3<f64>,
+) -> Vec<bool> {
+    let mut changed = vec![false; chain.nodes.len()];
+    for edge in chain.edges.iter_mut() {
+        if edge.kind != EdgeKind::Sequential || edge.to != edge.from + 1 {
+            continue;
+        }
+        if let Some(Some(m)) = local.get(edge.to) {
+            edge.measurement = m.step;
+            edge.information = information;
+            changed[edge.to] = true;
+        }
+    }
+    changed
+}
+
 /// The consecutive edges of `chain` into the nodes flagged in `nodes` (a node past its
 /// end is not flagged).
 fn sequential_edges_into<'a>(
@@ -312,7 +341,24 @@ pub fn close_loops(
         vec![false; poses.len()]
     };
     stats.unconstrained_nodes = unconstrained.iter().filter(|&&u| u).count();
-    if stats.unconstrained_nodes > 0 {
+    // Where the filter relocalised, the step of the scan's match on the scans just before it.
+    let on_odometry: Vec<bool> = (0..poses.len())
+        .map(|k| unconstrained[k] || blind.get(k).copied().unwrap_or(false))
+        .collect();
+    let relocalised = take_local_steps(
+        &mut chain,
+        &relocalisations(
+            node_scans,
+            processed,
+            &odometry,
+            &on_odometry,
+            cfg,
+            settings,
+        )?,
+        sequential_info,
+    );
+    stats.relocalised_nodes = relocalised.iter().filter(|&&r| r).count();
+    if stats.unconstrained_nodes > 0 || stats.relocalised_nodes > 0 {
         compose_chain(&mut chain);
     }
     let start: Vec<(usize, Pose2)> = processed
@@ -343,6 +389,7 @@ pub fn close_loops(
     let breaks: Vec<bool> = (0..jumps.len())
         .map(|k| {
             jumps[k]
+                || relocalised[k]
                 || unconstrained.get(k).copied().unwrap_or(false)
                 || blind.get(k).copied().unwrap_or(false)
         })
@@ -438,7 +485,9 @@ pub fn close_loops(
             .zip(&optimised)
             .map(|(&(i, _), &p)| (i, p))
             .collect(),
-        changed: stats.closures_accepted > 0 || stats.unconstrained_nodes > 0,
+        changed: stats.closures_accepted > 0
+            || stats.unconstrained_nodes > 0
+            || stats.relocalised_nodes > 0,
         stats,
     })
 }

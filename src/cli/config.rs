@@ -289,6 +289,14 @@ pub struct BackendFlags {
     /// direction's information in another, take the odometry along it (default 0.15; 0 off).
     #[arg(long, value_name = "RATIO")]
     pub degenerate_ratio: Option<f64>,
+    /// Test each step against a map of this many scans before it for a relocalisation
+    /// (default 10; 0 off).
+    #[arg(long, value_name = "N")]
+    pub relocalisation_nodes: Option<usize>,
+    /// A step whose pose loses this share of the scan's fit on that map relocalised: its
+    /// edge takes the local match's step (default 0.4).
+    #[arg(long, value_name = "SHARE")]
+    pub relocalisation_lost_fit: Option<f64>,
     /// Largest Levenberg-Marquardt iterations per solve (default 30).
     #[arg(long, value_name = "N")]
     pub solver_iterations: Option<u32>,
@@ -410,6 +418,12 @@ impl BackendFlags {
         if let Some(v) = self.degenerate_ratio {
             b.degenerate_ratio = v;
         }
+        if let Some(v) = self.relocalisation_nodes {
+            b.relocalisation_nodes = v;
+        }
+        if let Some(v) = self.relocalisation_lost_fit {
+            b.relocalisation_lost_fit = v;
+        }
         if let Some(v) = self.solver_iterations {
             b.max_iterations = v;
         }
@@ -516,6 +530,11 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("backend.outlier_sigmas", "--closure-outlier"),
     ("backend.min_group_closures", "--closure-group"),
     ("backend.degenerate_ratio", "--degenerate-ratio"),
+    ("backend.relocalisation_nodes", "--relocalisation-nodes"),
+    (
+        "backend.relocalisation_lost_fit",
+        "--relocalisation-lost-fit",
+    ),
     ("backend.max_iterations", "--solver-iterations"),
 ];
 
