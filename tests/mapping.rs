@@ -352,6 +352,32 @@ fn odometry_faults_along_a_corridor_are_found_by_climbs_from_the_usual_failures(
 }
 
 /// The map check of `cfg` on a bundled log: (ATE, the check's report).
+#[test]
+fn a_lone_look_alike_closure_after_odometry_faults_does_not_bend_the_map() {
+    // Simulator seed 4 of the fault log (README, "Lone closures"): the filter alone maps
+    // it (ATE 0.117 m, the start and the end within 5 cm of the truth). The back end finds
+    // one closure, scan 1546 into the start's submap, a look-alike match (score 0.61) that
+    // is 21 standard deviations off the filter's poses; the six loosened jumps of the
+    // faults let the chain take it, and the map bends by a metre (measured: 0.394 m).
+    // Alone, it waits, and the solution without it does not agree with it.
+    let b = faults_with_sim_seed(4);
+    let mut cfg = MapperConfig::default();
+    let (out, e) = map_bundled(&b, &cfg);
+    let stats = &out.backend.as_ref().unwrap().stats;
+    cfg.backend.hold_lone_closures = false;
+    let (_, e_taken) = map_bundled(&b, &cfg);
+    cfg.backend.enabled = false;
+    let (_, e_alone) = map_bundled(&b, &cfg);
+    eprintln!(
+        "faults, simulator seed 4: ATE {e:.4} m ({} lone, {} kept), {e_taken:.4} m taking it, \
+         {e_alone:.4} m without the back end",
+        stats.lone_closures, stats.closures_accepted
+    );
+    assert!(stats.lone_closures >= 1);
+    assert!(e < e_alone + 0.01, "ATE {e} m against {e_alone} m alone");
+    assert!(e_taken > e + 0.2, "taken: {e_taken} m against {e} m");
+}
+
 fn map_and_check(b: &Bundled, cfg: &MapperConfig) -> (f64, gridslam::check::CheckReport) {
     let (out, e) = map_bundled(b, cfg);
     (e, out.check.expect("the check runs by default"))

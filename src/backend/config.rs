@@ -86,6 +86,11 @@ pub struct BackendConfig {
     /// can take them (the loop the filter failed to close; see "Closure groups" in the
     /// README).
     pub min_group_closures: usize,
+    /// A closure that asks for a correction the chain does not have (more than
+    /// `outlier_sigmas` off at the filter's poses) and that no other scan's closure into
+    /// the same submap agrees with is left out of the first solve, and joins only if the
+    /// solution without it agrees with it (see "Lone closures" in the README).
+    pub hold_lone_closures: bool,
     /// A stretch of path as long as a submap whose scans' information in one direction is
     /// below this share of the strongest direction's (the curvature of the matching score,
     /// summed over the stretch) does not fix that direction: there the consecutive edges
@@ -137,6 +142,7 @@ impl Default for BackendConfig {
             loss_scale: 1.0,
             outlier_sigmas: 3.0,
             min_group_closures: 3,
+            hold_lone_closures: true,
             degenerate_ratio: 0.15,
             relocalisation_nodes: 10,
             relocalisation_lost_fit: 0.4,

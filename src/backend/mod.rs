@@ -26,7 +26,7 @@ pub use degeneracy::{
 pub use pose_graph::{diagonal_information, edge_chi2, edge_error, Edge, EdgeKind, PoseGraph};
 pub use relocalisation::{relocalisations, LocalMatch};
 pub use solver::{
-    optimize, solve_rejecting_outliers, solve_with_fallback, total_cost, RobustLoss,
+    is_lone, optimize, solve_rejecting_outliers, solve_with_fallback, total_cost, RobustLoss,
     RobustSolution, SolveReport, SolverConfig, SolverError,
 };
 pub use submaps::{render_submap, render_submap_field, split_into_submaps, Submap, SubmapGrids};
@@ -114,6 +114,10 @@ pub struct BackendStats {
     /// Of those, the groups kept only with the chain over their loop at the fixed sigmas
     /// (`sequential_from_spread`: the particles' scatter was too confident there).
     pub groups_softened: usize,
+    /// Lone closures (a correction the chain does not have, that no other scan's closure
+    /// into the submap agrees with) left out of the first solve; `closures[].kept` says
+    /// which joined later.
+    pub lone_closures: usize,
     /// Every closure found.
     pub closures: Vec<ClosureRecord>,
     /// Robust cost of the final graph at the filter's poses.
@@ -448,10 +452,12 @@ pub fn close_loops(
         &solver_cfg,
         cfg.outlier_sigmas,
         cfg.min_group_closures,
+        cfg.hold_lone_closures.then_some(cfg.submap_length_m),
     )?;
     stats.solver_iterations = solution.iterations;
     stats.groups_accepted = solution.groups_accepted;
     stats.groups_softened = solution.groups_softened;
+    stats.lone_closures = solution.lone_held;
     let RobustSolution {
         nodes: optimised,
         kept: keep,

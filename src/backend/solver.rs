@@ -272,6 +272,8 @@ pub struct RobustSolution {
     /// Of those, the groups accepted only once the chain's edges over their loop took the
     /// fallback chain's information (see [`solve_with_fallback`]).
     pub groups_softened: usize,
+    /// Lone closures left out of the first solve (see [`solve_with_fallback`]).
+    pub lone_held: usize,
 }
 
 /// Solves `chain` plus `closures`; then rejects every closure whose error at the solution
@@ -296,7 +298,7 @@ pub fn solve_rejecting_outliers(
     outlier_sigmas: f64,
     min_group: usize,
 ) -> Result<RobustSolution, SolverError> {
-    solve_with_fallback(chain, None, closures, cfg, outlier_sigmas, min_group)
+    solve_with_fallback(chain, None, closures, cfg, outlier_sigmas, min_group, None)
 }
 
 /// [`solve_rejecting_outliers`], with a second opinion on the chain: `fallback` has the
@@ -306,6 +308,13 @@ pub fn solve_rejecting_outliers(
 /// information, and kept, with that chain from then on, when the graph then takes it.
 /// Several matches agreeing on a correction the chain's information rules out say that
 /// information was too confident there.
+///
+/// With `lone_within_m`, a *lone* closure (see [`is_lone`]) is left out of the first
+/// solve: one match asking for a correction the chain does not have, which no other
+/// closure of a scan within `lone_within_m` of path agrees with, is what a look-alike
+/// place gives, and a chain soft enough to take it (loosened jumps, a long loop) folds.
+/// It joins when the solution without it agrees with it; otherwise it is rejected like
+/// any closure, and a group needs `min_group` scans.
 pub fn solve_with_fallback(
     chain: &PoseGraph,
     fallback: Option<&PoseGraph>,
@@ -313,6 +322,7 @@ pub fn solve_with_fallback(
     cfg: &SolverConfig,
     outlier_sigmas: f64,
     min_group: usize,
+    lone_within_m: Option<f64>,
 ) -> Result<RobustSolution, SolverError> {
     let fallback = fallback.filter(|f| f.edges.len() == chain.edges.len());
     let mut chain = chain.clone();
@@ -337,11 +347,19 @@ pub fn solve_with_fallback(
         iterations: 0,
         groups_accepted: 0,
         groups_softened: 0,
+        lone_held: 0,
     };
     if closures.is_empty() {
         return Ok(out);
     }
-    let g = with(&chain, &keep, &chain.nodes);
+    let path_m = path_lengths(&chain.nodes);
+    let first: Vec<bool> = (0..closures.len())
+        .map(|k| {
+            lone_within_m.is_none_or(|m| !is_lone(&chain, &path_m, closures, k, outlier_sigmas, m))
+        })
+        .collect();
+    out.lone_held = first.iter().filter(|&&f| !f).count();
+    let g = with(&chain, &first, &chain.nodes);
     let (nodes, report) = optimize(&g, cfg)?;
     out.iterations += report.iterations;
     let fits = |e: &super::pose_graph::Edge, at: &[Pose2]| {
@@ -350,7 +368,7 @@ pub fn solve_with_fallback(
     for (k, e) in closures.iter().enumerate() {
         keep[k] = fits(e, &nodes);
     }
-    if keep.iter().all(|&k| k) {
+    if keep.iter().all(|&k| k) && keep == first {
         out.kept = keep;
         (out.graph, out.nodes, out.report) = (g, nodes, Some(report));
         return Ok(out);
@@ -475,27 +493,17 @@ pub fn consistent_group(
     anchor: usize,
     sigmas: f64,
 ) -> Vec<usize> {
-    let members: Vec<(usize, Pose2, f64, f64)> = closures
+    let members: Vec<(usize, Correction)> = closures
         .iter()
         .enumerate()
         .filter(|&(k, e)| !keep[k] && e.from == anchor)
-        .map(|(k, e)| {
-            let now = chain.nodes[e.from].between(chain.nodes[e.to]);
-            let correction = e.measurement.compose(now.inverse());
-            let sd_m = (2.0 / e.information[(0, 0)]).sqrt();
-            let sd_rad = (2.0 / e.information[(2, 2)]).sqrt();
-            (k, correction, sd_m, sd_rad)
-        })
+        .map(|(k, e)| (k, Correction::of(chain, e)))
         .collect();
-    let agree = |a: &(usize, Pose2, f64, f64), b: &(usize, Pose2, f64, f64)| {
-        let d = a.1.between(b.1);
-        d.translation_norm() <= sigmas * a.2.max(b.2) && d.theta.abs() <= sigmas * a.3.max(b.3)
-    };
     let mut best: Vec<usize> = Vec::new();
     for seed in &members {
         let set: Vec<usize> = members
             .iter()
-            .filter(|m| agree(seed, m))
+            .filter(|m| seed.1.agrees(&m.1, sigmas))
             .map(|m| m.0)
             .collect();
         if set.len() > best.len() {
@@ -503,6 +511,87 @@ pub fn consistent_group(
         }
     }
     best
+}
+
+/// The correction a closure asks of its node's pose in its anchor's frame,
+/// `measurement ⊕ (anchor⁻¹ ⊕ node)⁻¹` at `chain`'s poses, with the standard deviations
+/// of the difference of two such (√2 times the closure's, from its information).
+struct Correction {
+    pose: Pose2,
+    sd_m: f64,
+    sd_rad: f64,
+}
+
+impl Correction {
+    fn of(chain: &PoseGraph, e: &super::pose_graph::Edge) -> Self {
+        let now = chain.nodes[e.from].between(chain.nodes[e.to]);
+        Correction {
+            pose: e.measurement.compose(now.inverse()),
+            sd_m: (2.0 / e.information[(0, 0)]).sqrt(),
+            sd_rad: (2.0 / e.information[(2, 2)]).sqrt(),
+        }
+    }
+
+    /// Whether the two corrections differ by at most `sigmas` standard deviations, in
+    /// translation and in heading.
+    fn agrees(&self, other: &Correction, sigmas: f64) -> bool {
+        let d = self.pose.between(other.pose);
+        d.translation_norm() <= sigmas * self.sd_m.max(other.sd_m)
+            && d.theta.abs() <= sigmas * self.sd_rad.max(other.sd_rad)
+    }
+}
+
+/// Path length from node 0 to each node along `nodes`.
+fn path_lengths(nodes: &[Pose2]) -> Vec<f64> {
+    let mut driven = 0.0;
+    let mut out = Vec::with_capacity(nodes.len());
+    for (k, p) in nodes.iter().enumerate() {
+        if k > 0 {
+            driven += nodes[k - 1].between(*p).translation_norm();
+        }
+        out.push(driven);
+    }
+    out
+}
+
+/// Whether closure `k` is lone: off by more than `sigmas` standard deviations at
+/// `chain`'s poses (it asks for a correction the chain does not have), and no closure of
+/// another node within `within_m` of path (`path_m`, one per node) agrees with it. Two
+/// agree when the motion that puts `k`'s node where its closure says, applied to the
+/// other node, puts that one within `sigmas` of where its own closure says (√2 times
+/// the larger closure's standard deviations): where the filter came back displaced as
+/// a whole, every closure of the return asks for the same motion, whatever submap it
+/// matched.
+pub fn is_lone(
+    chain: &PoseGraph,
+    path_m: &[f64],
+    closures: &[super::pose_graph::Edge],
+    k: usize,
+    sigmas: f64,
+    within_m: f64,
+) -> bool {
+    let e = &closures[k];
+    if edge_chi2(e, &chain.nodes).max(0.0).sqrt() <= sigmas {
+        return false;
+    }
+    let target = |c: &super::pose_graph::Edge| chain.nodes[c.from].compose(c.measurement);
+    // The world-frame motion taking k's node onto its closure's target.
+    let motion = target(e).compose(chain.nodes[e.to].inverse());
+    let sd = |c: &super::pose_graph::Edge| {
+        (
+            (2.0 / c.information[(0, 0)]).sqrt(),
+            (2.0 / c.information[(2, 2)]).sqrt(),
+        )
+    };
+    let (sd_m, sd_rad) = sd(e);
+    !closures.iter().any(|o| {
+        if o.to == e.to || (path_m[o.to] - path_m[e.to]).abs() > within_m {
+            return false;
+        }
+        let (om, orad) = sd(o);
+        let d = motion.compose(chain.nodes[o.to]).between(target(o));
+        d.translation_norm() <= sigmas * sd_m.max(om) && d.theta.abs() <= sigmas * sd_rad.max(orad)
+    })
 }
 
 #[cfg(test)]

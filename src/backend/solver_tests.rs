@@ -381,7 +381,16 @@ fn a_group_the_confident_chain_cannot_take_is_kept_with_the_fallback_over_its_lo
     let alone = solve_rejecting_outliers(&confident, &closures, &cauchy, 3.0, 3).unwrap();
     assert_eq!(alone.kept, vec![false; 4]);
     assert_eq!(alone.groups_accepted, 0);
-    let sol = solve_with_fallback(&confident, Some(&fallback), &closures, &cauchy, 3.0, 3).unwrap();
+    let sol = solve_with_fallback(
+        &confident,
+        Some(&fallback),
+        &closures,
+        &cauchy,
+        3.0,
+        3,
+        None,
+    )
+    .unwrap();
     assert_eq!(sol.kept, vec![true; 4]);
     assert_eq!((sol.groups_accepted, sol.groups_softened), (1, 1));
     let after = max_error(&sol.nodes, &truth);
@@ -399,8 +408,72 @@ fn a_group_the_confident_chain_cannot_take_is_kept_with_the_fallback_over_its_lo
     let exact = PoseGraph::chain(&truth, diagonal_information(0.005, 0.001));
     let exact_fallback = PoseGraph::chain(&truth, diagonal_information(0.02, 0.005));
     let wrong = true_closures(&truth, 5, &[24, 25, 26], Pose2::new(3.0, 0.0, 0.0));
-    let sol = solve_with_fallback(&exact, Some(&exact_fallback), &wrong, &cauchy, 3.0, 3).unwrap();
+    let sol =
+        solve_with_fallback(&exact, Some(&exact_fallback), &wrong, &cauchy, 3.0, 3, None).unwrap();
     assert_eq!(sol.kept, vec![false; 3]);
     assert_eq!(sol.groups_softened, 0);
     assert!(max_error(&sol.nodes, &truth) < 1e-9);
+}
+
+#[test]
+fn a_lone_closure_a_soft_chain_would_take_is_held_out_and_a_return_of_agreeing_ones_is_kept() {
+    // An exact loop whose chain is soft over three steps (loosened jumps, say: 1 m), and
+    // one wrong closure 1 m off into the start (a look-alike place).
+    let truth = square_loop(10);
+    let mut chain = PoseGraph::chain(&truth, diagonal_information(0.05, 0.01));
+    for e in chain
+        .edges
+        .iter_mut()
+        .filter(|e| [12, 20, 28].contains(&e.to))
+    {
+        e.information = diagonal_information(1.0, 0.5);
+    }
+    let info = diagonal_information(0.05, 0.02);
+    let wrong = Edge {
+        from: 2,
+        to: 36,
+        measurement: truth[2]
+            .between(truth[36])
+            .compose(Pose2::new(1.0, 0.0, 0.0)),
+        information: info,
+        kind: EdgeKind::Closure,
+    };
+    let cauchy = cfg(RobustLoss::Cauchy);
+    // Put into the first solve like any closure, the soft steps take it and it fits.
+    let taken = solve_with_fallback(&chain, None, &[wrong], &cauchy, 3.0, 3, None).unwrap();
+    assert_eq!(taken.kept, vec![true]);
+    assert!(max_error(&taken.nodes, &truth) > 0.5);
+    // Lone (no other scan's closure agrees with it), it waits, and the solution without it
+    // does not agree with it.
+    let path: Vec<f64> = (0..truth.len()).map(|k| k as f64).collect();
+    assert!(is_lone(&chain, &path, &[wrong], 0, 3.0, 15.0));
+    let held = solve_with_fallback(&chain, None, &[wrong], &cauchy, 3.0, 3, Some(15.0)).unwrap();
+    assert_eq!(held.kept, vec![false]);
+    assert!(max_error(&held.nodes, &truth) < 1e-9);
+    // A drifted return: three scans in a row, each matched into a different submap of the
+    // start, ask for one motion; none is lone, and they close the loop.
+    let start = drifted(&truth, 0.004, 1.0);
+    let drifted_chain = PoseGraph::chain(&start, diagonal_information(0.05, 0.01));
+    let last = truth.len() - 1;
+    let returns: Vec<Edge> = [(0, last), (3, last - 1), (6, last - 2)]
+        .iter()
+        .map(|&(from, to)| Edge {
+            from,
+            to,
+            measurement: truth[from].between(truth[to]),
+            information: info,
+            kind: EdgeKind::Closure,
+        })
+        .collect();
+    let before = max_error(&start, &truth);
+    for k in 0..returns.len() {
+        assert!(!is_lone(&drifted_chain, &path, &returns, k, 3.0, 15.0));
+    }
+    let sol =
+        solve_with_fallback(&drifted_chain, None, &returns, &cauchy, 3.0, 3, Some(15.0)).unwrap();
+    assert_eq!(sol.kept, vec![true; 3]);
+    let after = max_error(&sol.nodes, &truth);
+    assert!(after < 0.25 * before, "max error {before} -> {after}");
+    // One of them alone is lone, and is held back.
+    assert!(is_lone(&drifted_chain, &path, &returns[..1], 0, 3.0, 15.0));
 }

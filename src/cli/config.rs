@@ -285,6 +285,10 @@ pub struct BackendFlags {
     /// submap from at least this many scans, are tried together (default 3).
     #[arg(long, value_name = "N")]
     pub closure_group: Option<usize>,
+    /// Put a lone closure (a large correction no other scan's closure into its submap
+    /// agrees with) into the first solve like any other, as before.
+    #[arg(long)]
+    pub no_hold_lone_closures: bool,
     /// Where a submap's length of scans has less than this share of its strongest
     /// direction's information in another, take the odometry along it (default 0.15; 0 off).
     #[arg(long, value_name = "RATIO")]
@@ -415,6 +419,9 @@ impl BackendFlags {
         if let Some(v) = self.closure_group {
             b.min_group_closures = v;
         }
+        if self.no_hold_lone_closures {
+            b.hold_lone_closures = false;
+        }
         if let Some(v) = self.degenerate_ratio {
             b.degenerate_ratio = v;
         }
@@ -529,6 +536,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("backend.loss_scale", "--closure-loss-scale"),
     ("backend.outlier_sigmas", "--closure-outlier"),
     ("backend.min_group_closures", "--closure-group"),
+    ("backend.hold_lone_closures", "--no-hold-lone-closures"),
     ("backend.degenerate_ratio", "--degenerate-ratio"),
     ("backend.relocalisation_nodes", "--relocalisation-nodes"),
     (
