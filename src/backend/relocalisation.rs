@@ -60,10 +60,12 @@ pub fn relocalisations(
         let d = odo.between(poses[k - 1].1.between(poses[k].1));
         !settings.motion.within_sigmas(odo, d, 1.0)
     };
+    // Nodes past the shorter of the inputs are not tested.
+    let known = poses.len().min(odometry.len()).min(node_scans.len());
     (0..poses.len())
         .into_par_iter()
         .map(|k| {
-            if !tested(k) {
+            if k >= known || !tested(k) {
                 return Ok(None);
             }
             let recent = Submap {

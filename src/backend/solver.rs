@@ -570,7 +570,12 @@ pub fn is_lone(
     sigmas: f64,
     within_m: f64,
 ) -> bool {
-    let e = &closures[k];
+    let n = chain.nodes.len().min(path_m.len());
+    let in_graph = |c: &super::pose_graph::Edge| c.from < n && c.to < n;
+    // An edge to a missing node is the solver's error to report, not a lone closure.
+    let Some(e) = closures.get(k).filter(|e| in_graph(e)) else {
+        return false;
+    };
     if edge_chi2(e, &chain.nodes).max(0.0).sqrt() <= sigmas {
         return false;
     }
@@ -585,7 +590,7 @@ pub fn is_lone(
     };
     let (sd_m, sd_rad) = sd(e);
     !closures.iter().any(|o| {
-        if o.to == e.to || (path_m[o.to] - path_m[e.to]).abs() > within_m {
+        if !in_graph(o) || o.to == e.to || (path_m[o.to] - path_m[e.to]).abs() > within_m {
             return false;
         }
         let (om, orad) = sd(o);

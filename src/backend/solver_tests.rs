@@ -171,6 +171,20 @@ fn an_edge_to_a_missing_node_is_an_error() {
         err.to_string().contains("edge 1 joins nodes 0 and 7"),
         "{err}"
     );
+    // The same from the robust solve, with the lone-closure rule on: an error, not a
+    // panic.
+    let closure = g.edges.pop().unwrap();
+    let err = solve_with_fallback(
+        &g,
+        None,
+        &[closure],
+        &cfg(RobustLoss::Cauchy),
+        3.0,
+        3,
+        Some(15.0),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("nodes 0 and 7"), "{err}");
 }
 
 /// An exact 400-node loop and one closure at its end 0.5° and 5 cm off, as a closure
