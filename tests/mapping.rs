@@ -907,6 +907,9 @@ fn where_the_filter_relocalised_the_back_end_takes_the_motion_and_the_closures_t
         seed: 3,
         ..MapperConfig::default()
     };
+    // The test is off by default (README: where the drift built up just before the
+    // step, the chain spreads the correction over the whole loop).
+    cfg.backend.relocalisation_nodes = 10;
     let (out, e) = map_bundled(&b, &cfg);
     let f1 = quality(&out.map.to_image(5), &b.world).f1;
     let relocalised = out.backend.as_ref().unwrap().stats.relocalised_nodes;

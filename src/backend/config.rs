@@ -98,7 +98,9 @@ pub struct BackendConfig {
     /// README). 0 turns it off.
     pub degenerate_ratio: f64,
     /// Nodes before a node whose scans make the map its relocalisation test matches it on
-    /// (see "Steps where the filter relocalised" in the README). 0 turns the test off.
+    /// (see "Steps where the filter relocalised" in the README). 0, the default, turns the
+    /// test off: where the drift a relocalisation corrects built up only just before it,
+    /// the chain spreads the correction over the whole loop (10 is the measured setting).
     pub relocalisation_nodes: usize,
     /// Where the filter's pose loses at least this share of the scan's fit on that map
     /// (against the scan's best match there), the filter relocalised: the consecutive
@@ -144,7 +146,7 @@ impl Default for BackendConfig {
             min_group_closures: 3,
             hold_lone_closures: true,
             degenerate_ratio: 0.15,
-            relocalisation_nodes: 10,
+            relocalisation_nodes: 0,
             relocalisation_lost_fit: 0.4,
             max_iterations: 30,
         }

@@ -163,7 +163,10 @@ mod tests {
             &indexed,
             odometry,
             &skip,
-            &BackendConfig::default(),
+            &BackendConfig {
+                relocalisation_nodes: 10,
+                ..BackendConfig::default()
+            },
             &settings(),
         )
         .unwrap()

@@ -294,7 +294,7 @@ pub struct BackendFlags {
     #[arg(long, value_name = "RATIO")]
     pub degenerate_ratio: Option<f64>,
     /// Test each step against a map of this many scans before it for a relocalisation
-    /// (default 10; 0 off).
+    /// (default 0, off; 10 is the measured setting).
     #[arg(long, value_name = "N")]
     pub relocalisation_nodes: Option<usize>,
     /// A step whose pose loses this share of the scan's fit on that map relocalised: its
