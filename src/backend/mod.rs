@@ -26,8 +26,8 @@ pub use degeneracy::{
 pub use pose_graph::{diagonal_information, edge_chi2, edge_error, Edge, EdgeKind, PoseGraph};
 pub use relocalisation::{relocalisations, LocalMatch};
 pub use solver::{
-    is_lone, optimize, solve_rejecting_outliers, solve_with_fallback, total_cost, RobustLoss,
-    RobustSolution, SolveReport, SolverConfig, SolverError,
+    is_lone, optimize, path_lengths, solve_rejecting_outliers, solve_with_fallback, total_cost,
+    RobustLoss, RobustSolution, SolveReport, SolverConfig, SolverError,
 };
 pub use submaps::{render_submap, render_submap_field, split_into_submaps, Submap, SubmapGrids};
 
@@ -314,14 +314,7 @@ pub fn close_loops(
         ..Default::default()
     };
     let poses: Vec<Pose2> = processed.iter().map(|&(_, p)| p).collect();
-    let mut path_m = Vec::with_capacity(poses.len());
-    let mut driven = 0.0;
-    for (k, p) in poses.iter().enumerate() {
-        if k > 0 {
-            driven += poses[k - 1].between(*p).translation_norm();
-        }
-        path_m.push(driven);
-    }
+    let path_m = path_lengths(&poses);
 
     // 1. Submaps; the filter's chain, with the odometry's steps along what stretches of
     // scans do not fix, and composed anew where that changed a step.

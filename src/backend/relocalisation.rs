@@ -52,11 +52,11 @@ pub fn relocalisations(
     settings: &SensorSettings,
 ) -> Result<Vec<Option<LocalMatch>>, RenderError> {
     let window = cfg.relocalisation_nodes;
-    let tested = |k: usize| {
+    // Whether node k is tested, given the odometry's step into it.
+    let tested = |k: usize, odo: Pose2| {
         if window == 0 || k < window || skip.get(k).copied().unwrap_or(false) {
             return false;
         }
-        let odo = odometry[k - 1].between(odometry[k]);
         let d = odo.between(poses[k - 1].1.between(poses[k].1));
         !settings.motion.within_sigmas(odo, d, 1.0)
     };
@@ -65,7 +65,11 @@ pub fn relocalisations(
     (0..poses.len())
         .into_par_iter()
         .map(|k| {
-            if k >= known || !tested(k) {
+            if k >= known || k == 0 {
+                return Ok(None);
+            }
+            let odo = odometry[k - 1].between(odometry[k]);
+            if !tested(k, odo) {
                 return Ok(None);
             }
             let recent = Submap {
@@ -76,7 +80,6 @@ pub fn relocalisations(
             let (_, field) = render_submap_field(&recent, node_scans, poses, cfg, settings)?;
             let hits = PreparedScan::new(node_scans[k], settings.max_usable_range_m, 0).hits;
             let (previous, filter) = (poses[k - 1].1, poses[k].1);
-            let odo = odometry[k - 1].between(odometry[k]);
             let from_filter = hill_climb(&field, filter, &hits, &settings.matcher);
             let from_odometry = hill_climb(&field, previous.compose(odo), &hits, &settings.matcher);
             let best = if from_odometry.score > from_filter.score {

@@ -352,12 +352,15 @@ pub fn solve_with_fallback(
     if closures.is_empty() {
         return Ok(out);
     }
-    let path_m = path_lengths(&chain.nodes);
-    let first: Vec<bool> = (0..closures.len())
-        .map(|k| {
-            lone_within_m.is_none_or(|m| !is_lone(&chain, &path_m, closures, k, outlier_sigmas, m))
-        })
-        .collect();
+    let first: Vec<bool> = match lone_within_m {
+        Some(m) => {
+            let path_m = path_lengths(&chain.nodes);
+            (0..closures.len())
+                .map(|k| !is_lone(&chain, &path_m, closures, k, outlier_sigmas, m))
+                .collect()
+        }
+        None => vec![true; closures.len()],
+    };
     out.lone_held = first.iter().filter(|&&f| !f).count();
     let g = with(&chain, &first, &chain.nodes);
     let (nodes, report) = optimize(&g, cfg)?;
@@ -522,27 +525,46 @@ struct Correction {
     sd_rad: f64,
 }
 
+/// The standard deviations (m, rad) of the difference of two closures like `e`: √2 times
+/// its own, from its information.
+fn difference_sd(e: &super::pose_graph::Edge) -> (f64, f64) {
+    (
+        (2.0 / e.information[(0, 0)]).sqrt(),
+        (2.0 / e.information[(2, 2)]).sqrt(),
+    )
+}
+
+/// Whether the pose difference `d` lies within `sigmas` times the larger of the two
+/// closures' difference standard deviations `a`, `b`, in translation and in heading.
+fn within(d: Pose2, a: (f64, f64), b: (f64, f64), sigmas: f64) -> bool {
+    d.translation_norm() <= sigmas * a.0.max(b.0) && d.theta.abs() <= sigmas * a.1.max(b.1)
+}
+
 impl Correction {
     fn of(chain: &PoseGraph, e: &super::pose_graph::Edge) -> Self {
         let now = chain.nodes[e.from].between(chain.nodes[e.to]);
+        let (sd_m, sd_rad) = difference_sd(e);
         Correction {
             pose: e.measurement.compose(now.inverse()),
-            sd_m: (2.0 / e.information[(0, 0)]).sqrt(),
-            sd_rad: (2.0 / e.information[(2, 2)]).sqrt(),
+            sd_m,
+            sd_rad,
         }
     }
 
     /// Whether the two corrections differ by at most `sigmas` standard deviations, in
     /// translation and in heading.
     fn agrees(&self, other: &Correction, sigmas: f64) -> bool {
-        let d = self.pose.between(other.pose);
-        d.translation_norm() <= sigmas * self.sd_m.max(other.sd_m)
-            && d.theta.abs() <= sigmas * self.sd_rad.max(other.sd_rad)
+        within(
+            self.pose.between(other.pose),
+            (self.sd_m, self.sd_rad),
+            (other.sd_m, other.sd_rad),
+            sigmas,
+        )
     }
 }
 
 /// Path length from node 0 to each node along `nodes`.
-fn path_lengths(nodes: &[Pose2]) -> Vec<f64> {
+pub fn path_lengths(nodes: &[Pose2]) -> Vec<f64> {
     let mut driven = 0.0;
     let mut out = Vec::with_capacity(nodes.len());
     for (k, p) in nodes.iter().enumerate() {
@@ -582,20 +604,13 @@ pub fn is_lone(
     let target = |c: &super::pose_graph::Edge| chain.nodes[c.from].compose(c.measurement);
     // The world-frame motion taking k's node onto its closure's target.
     let motion = target(e).compose(chain.nodes[e.to].inverse());
-    let sd = |c: &super::pose_graph::Edge| {
-        (
-            (2.0 / c.information[(0, 0)]).sqrt(),
-            (2.0 / c.information[(2, 2)]).sqrt(),
-        )
-    };
-    let (sd_m, sd_rad) = sd(e);
+    let sd = difference_sd(e);
     !closures.iter().any(|o| {
         if !in_graph(o) || o.to == e.to || (path_m[o.to] - path_m[e.to]).abs() > within_m {
             return false;
         }
-        let (om, orad) = sd(o);
         let d = motion.compose(chain.nodes[o.to]).between(target(o));
-        d.translation_norm() <= sigmas * sd_m.max(om) && d.theta.abs() <= sigmas * sd_rad.max(orad)
+        within(d, sd, difference_sd(o), sigmas)
     })
 }
 
