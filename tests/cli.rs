@@ -300,6 +300,52 @@ fn render_simulate_and_eval_work_on_the_bundled_world() {
         q["precision"].as_f64().unwrap() > 0.95 && q["recall"].as_f64().unwrap() > 0.95,
         "{q}"
     );
+    // eval map --align: the same log rendered from the truth turned by 2° about its first
+    // pose (a map whose first heading was off) loses walls in the frames as they are, and
+    // scores as the true render once aligned by the two trajectories.
+    let truth = gridslam::export::read_tum(&s1.join("truth.tum")).unwrap();
+    let first = truth[0].pose;
+    let turn = first
+        .compose(gridslam::geometry::Pose2::new(0.0, 0.0, 2f64.to_radians()))
+        .compose(first.inverse());
+    let turned: Vec<_> = truth
+        .iter()
+        .map(|p| gridslam::export::StampedPose {
+            timestamp_s: p.timestamp_s,
+            pose: turn.compose(p.pose),
+        })
+        .collect();
+    let turned_path = tmp.path().join("turned.tum");
+    gridslam::export::write_tum(&turned_path, &turned).unwrap();
+    let rt = tmp.path().join("render_turned");
+    gridslam()
+        .arg("render")
+        .arg(s1.join("log.clf.gz"))
+        .arg("--poses")
+        .arg(&turned_path)
+        .arg("-o")
+        .arg(&rt)
+        .assert()
+        .success();
+    let f1_of = |extra: &[&std::path::Path]| {
+        let out = gridslam()
+            .args(["eval", "map", "--json"])
+            .arg(rt.join("map.yaml"))
+            .arg(office.join("world.yaml"))
+            .args(extra)
+            .assert()
+            .success();
+        let q: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+        q["f1"].as_f64().unwrap()
+    };
+    let as_is = f1_of(&[]);
+    let align = std::path::Path::new("--align");
+    let aligned = f1_of(&[align, &turned_path, &s1.join("truth.tum")]);
+    assert!(
+        as_is < 0.8,
+        "turned map in the frames as they are: F1 {as_is}"
+    );
+    assert!(aligned > 0.95, "turned map aligned: F1 {aligned}");
     // eval trajectory: the truth against itself is exact.
     let out = gridslam()
         .args(["eval", "trajectory", "--json"])

@@ -40,7 +40,7 @@ fn bundled(name: &str) -> Bundled {
 }
 
 fn quality(map: &OccupancyImage, world: &OccupancyImage) -> MapQualityReport {
-    evaluate_map(map, world, MapQualityOptions { tolerance_m: None }).unwrap()
+    evaluate_map(map, world, MapQualityOptions::default()).unwrap()
 }
 
 fn odometry_ate(b: &Bundled) -> f64 {

@@ -35,7 +35,7 @@ pub enum EvalCommand {
         #[command(flatten)]
         common: EvalFlags,
     },
-    /// Map quality against a true map (both map_server YAML, same frame).
+    /// Map quality against a true map (both map_server YAML, same frame unless --align).
     Map {
         /// The map to evaluate (YAML).
         map: PathBuf,
@@ -45,6 +45,10 @@ pub enum EvalCommand {
         /// coarser map).
         #[arg(long, value_name = "M")]
         tolerance: Option<f64>,
+        /// Score the map after the rigid transform that aligns its trajectory to the true
+        /// one (the trajectory error's alignment), instead of in the frames as they are.
+        #[arg(long, num_args = 2, value_names = ["TRAJECTORY", "GROUND_TRUTH"])]
+        align: Option<Vec<PathBuf>>,
         #[command(flatten)]
         common: EvalFlags,
     },
@@ -111,15 +115,26 @@ pub fn run(cmd: &EvalCommand) -> Result<()> {
             map,
             truth,
             tolerance,
+            align,
             common,
         } => {
             let est = load_map(map)?;
             let gt = load_map(truth)?;
+            let alignment = match align.as_deref() {
+                Some([trajectory, ground_truth]) => {
+                    let e = load_trajectory(trajectory)?;
+                    let g = load_trajectory(ground_truth)?;
+                    Some(ate(&e, &g, DEFAULT_TIME_TOLERANCE_S)?.alignment)
+                }
+                // clap takes exactly two values.
+                _ => None,
+            };
             let report = evaluate_map(
                 &est,
                 &gt,
                 MapQualityOptions {
                     tolerance_m: *tolerance,
+                    alignment,
                 },
             )?;
             print(&report, common.json)

@@ -16,12 +16,22 @@
 //! plus the distance from the point to that cell's centre (an upper bound by the triangle
 //! inequality; exact when the nearest wall lies straight behind the border).
 //!
+//! Alignment: a SLAM map lives in the frame of its first pose, and an error in the first
+//! metres' heading turns the whole map about it; at 350 m, 0.02° is 12 cm, more than the
+//! usual one-cell tolerance, though every wall is where the map's own frame puts it. The
+//! trajectory error is measured after the least-squares rigid alignment of the estimate to
+//! the truth (Horn 1987, see [`super::ate`]) for that reason. With
+//! [`MapQualityOptions::alignment`] the map is scored after the same kind of transform:
+//! every estimated point is carried into the true frame by it, and every true point back by
+//! its inverse, before the distance fields are sampled (no raster is resampled).
+//!
 //! Where a ratio has an empty denominator it is reported as 0, never NaN: no estimated walls
 //! gives precision 0, no true walls recall 0, both 0 give F1 0.
 
 use super::distance_transform::squared_distance_transform;
 use super::relations::EvalError;
 use crate::export::{CellState, OccupancyImage};
+use crate::geometry::{Point2, Pose2};
 use serde::Serialize;
 use std::fmt;
 
@@ -31,6 +41,10 @@ pub struct MapQualityOptions {
     /// A wall cell counts as found when it lies within this distance of a wall cell of the
     /// other map, metres. `None` = one cell of the coarser map.
     pub tolerance_m: Option<f64>,
+    /// The rigid transform that carries the estimate's frame into the truth's
+    /// (`true point = alignment ⊕ estimated point`), e.g. [`super::AteReport::alignment`]
+    /// of the map's trajectory against the true one. `None` = the frames are the same.
+    pub alignment: Option<Pose2>,
 }
 
 /// Result of [`evaluate_map`].
@@ -43,6 +57,8 @@ pub struct MapQualityOptions {
 pub struct MapQualityReport {
     /// Tolerance used, metres.
     pub tolerance_m: f64,
+    /// The transform applied to the estimate before scoring, if any (see the options).
+    pub alignment: Option<Pose2>,
     /// Occupied cells in the estimate.
     pub estimate_occupied_cells: usize,
     /// Occupied cells in the truth.
@@ -80,6 +96,15 @@ impl fmt::Display for MapQualityReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let m = |v: Option<f64>| v.map_or("n/a".to_string(), |d| format!("{d:.4} m"));
         writeln!(f, "map quality (tolerance {:.4} m)", self.tolerance_m)?;
+        if let Some(a) = self.alignment {
+            writeln!(
+                f,
+                "  estimate aligned to the truth by x {:+.4} m, y {:+.4} m, θ {:+.5}°",
+                a.x,
+                a.y,
+                a.theta.to_degrees()
+            )?;
+        }
         writeln!(
             f,
             "  walls: {} estimated, {} true ({} observed)",
@@ -131,8 +156,24 @@ pub fn evaluate_map(
             expected: "a finite distance in metres >= 0",
         });
     }
+    if let Some(a) = opts.alignment {
+        if !a.is_finite() {
+            return Err(EvalError::InvalidArgument {
+                name: "alignment",
+                value: f64::NAN,
+                expected: "a finite rigid transform",
+            });
+        }
+    }
     // Slack for rounding in distances that equal the tolerance on paper.
     let within = |d: f64| d <= tolerance_m * (1.0 + 1e-9);
+    // Estimated points into the true frame, and true points back.
+    let to_truth = opts.alignment.unwrap_or_default();
+    let to_estimate = to_truth.inverse();
+    let carry = |t: Pose2, (x, y): (f64, f64)| {
+        let p = t.transform_point(Point2::new(x, y));
+        (p.x, p.y)
+    };
 
     let truth_walls = DistanceField::new(truth, |s| s == CellState::Occupied);
     let estimate_walls = DistanceField::new(estimate, |s| s == CellState::Occupied);
@@ -140,14 +181,14 @@ pub fn evaluate_map(
 
     let mut est_to_truth = Vec::new();
     for (col, row) in cells_in(estimate, CellState::Occupied) {
-        let (x, y) = estimate.cell_center(col, row);
+        let (x, y) = carry(to_truth, estimate.cell_center(col, row));
         est_to_truth.push(truth_walls.distance_m(x, y));
     }
     let mut truth_to_est = Vec::new(); // observed true walls only
     let mut found_all = 0usize;
     let truth_occupied_cells = truth.count(CellState::Occupied);
     for (col, row) in cells_in(truth, CellState::Occupied) {
-        let (x, y) = truth.cell_center(col, row);
+        let (x, y) = carry(to_estimate, truth.cell_center(col, row));
         let d = estimate_walls.distance_m(x, y);
         if within(d) {
             found_all += 1;
@@ -175,7 +216,7 @@ pub fn evaluate_map(
             if state == CellState::Unknown {
                 continue;
             }
-            let (x, y) = truth.cell_center(col, row);
+            let (x, y) = carry(to_estimate, truth.cell_center(col, row));
             let est = estimate.state_at(x, y);
             true_known += 1;
             known += usize::from(est != CellState::Unknown);
@@ -190,6 +231,7 @@ pub fn evaluate_map(
     let (t2e_mean, t2e_p95) = mean_and_p95(truth_to_est.clone());
     Ok(MapQualityReport {
         tolerance_m,
+        alignment: opts.alignment,
         estimate_occupied_cells: estimate.count(CellState::Occupied),
         truth_occupied_cells,
         truth_occupied_observed_cells: truth_to_est.len(),
@@ -360,6 +402,72 @@ mod tests {
         assert!(r.to_string().contains("F1 1.0000"));
     }
 
+    /// `truth` seen from a frame turned by `turn` (estimate = `turn`⁻¹ ⊕ truth), sampled
+    /// cell by cell at the estimate's own raster: what a map whose first heading was off
+    /// looks like.
+    fn seen_from(truth: &OccupancyImage, turn: Pose2) -> OccupancyImage {
+        let mut est = truth.clone();
+        for row in 0..est.height as i64 {
+            for col in 0..est.width as i64 {
+                let (x, y) = est.cell_center(col, row);
+                let p = turn.transform_point(Point2::new(x, y));
+                est.set(col, row, truth.state_at(p.x, p.y));
+            }
+        }
+        est
+    }
+
+    #[test]
+    fn a_map_turned_about_its_start_scores_whole_only_once_aligned() {
+        let truth = raster(0.05, 0.0, 0.0, 200, 160, &ROOM);
+        // 1.5° about (1, 1): the far walls move by 15–25 cm, three to five cells.
+        let start = Pose2::new(1.0, 1.0, 0.0);
+        let turn = start
+            .compose(Pose2::new(0.0, 0.0, 1.5_f64.to_radians()))
+            .compose(start.inverse());
+        let est = seen_from(&truth, turn);
+        let as_is = eval(&est, &truth);
+        assert!(as_is.f1 < 0.7, "in the frames as they are: {as_is}");
+        let aligned = evaluate_map(
+            &est,
+            &truth,
+            MapQualityOptions {
+                alignment: Some(turn),
+                ..Default::default()
+            },
+        )
+        .expect("valid maps");
+        assert!(aligned.f1 > 0.97, "aligned: {aligned}");
+        assert!(aligned.false_occupied_rate < 0.01, "aligned: {aligned}");
+        assert_eq!(aligned.alignment, Some(turn));
+        assert!(aligned.to_string().contains("aligned to the truth"));
+        // The wrong way round makes it worse, not better.
+        let wrong = evaluate_map(
+            &est,
+            &truth,
+            MapQualityOptions {
+                alignment: Some(turn.inverse()),
+                ..Default::default()
+            },
+        )
+        .expect("valid maps");
+        assert!(wrong.f1 < as_is.f1, "{wrong}");
+    }
+
+    #[test]
+    fn an_alignment_that_is_not_finite_is_an_error() {
+        let truth = raster(0.05, 0.0, 0.0, 40, 40, &ROOM);
+        let r = evaluate_map(
+            &truth,
+            &truth,
+            MapQualityOptions {
+                alignment: Some(Pose2::new(f64::NAN, 0.0, 0.0)),
+                ..Default::default()
+            },
+        );
+        assert!(r.is_err());
+    }
+
     #[test]
     fn walls_shifted_by_three_cells_are_three_cells_away() {
         let res = 0.05;
@@ -389,6 +497,7 @@ mod tests {
             &truth,
             MapQualityOptions {
                 tolerance_m: Some(3.0 * res),
+                ..Default::default()
             },
         )
         .expect("valid maps");
@@ -485,6 +594,7 @@ mod tests {
         assert!(evaluate_map(&good, &zero, MapQualityOptions::default()).is_err());
         let neg = MapQualityOptions {
             tolerance_m: Some(-1.0),
+            ..Default::default()
         };
         assert!(evaluate_map(&good, &good, neg).is_err());
     }
