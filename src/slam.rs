@@ -171,39 +171,6 @@ pub fn poses_from_odometry(
     (by_odometry, interpolated)
 }
 
-/// For the scans before processed scan `n`, back to the processed scan before `j`, where
-/// the filter's step from the processed scan `j` to `n` lies beyond the motion model's 3σ of the odometry's step (a jump: a
-/// wide search corrected an odometry fault there, as `backend::jumps` has it), a third
-/// start for the refinement: `n`'s pose composed back with the odometry from `n` to the
-/// scan. A fault between `j` and `n` (a reversal, a jump, a stall) leaves the scans before
-/// it where the odometry from `j` puts them and those after it where the odometry back
-/// from `n` does; the interpolation of [`poses_from_odometry`] is right for neither.
-/// Keyed by scan index; empty where the filter made no jump.
-pub fn poses_back_across_jumps(
-    odometry: &[Pose2],
-    processed: &[(usize, Pose2)],
-    motion: &crate::filter::MotionModelConfig,
-) -> HashMap<usize, Pose2> {
-    let mut out = HashMap::new();
-    for (i, w) in processed.windows(2).enumerate() {
-        let ((j, pj), (n, pn)) = (w[0], w[1]);
-        let (Some(&oj), Some(&on)) = (odometry.get(j), odometry.get(n)) else {
-            continue;
-        };
-        let step = oj.between(on);
-        if motion.within_sigmas(step, step.between(pj.between(pn)), 3.0) {
-            continue;
-        }
-        // From the processed scan before `j` on: the search that corrected the fault at
-        // `n` may have run a processed scan late, `j` itself already past the fault.
-        let from = if i > 0 { processed[i - 1].0 + 1 } else { j };
-        for (k, &ok) in odometry.iter().enumerate().take(n).skip(from) {
-            out.insert(k, pn.compose(on.between(ok)));
-        }
-    }
-    out
-}
-
 /// Starting points closer than this (metres, radians) are climbed from once.
 const SAME_START: (f64, f64) = (0.02, 0.01);
 
@@ -218,59 +185,45 @@ pub fn refine_poses(
     cfg: &MapperConfig,
 ) -> Vec<Pose2> {
     let field = LikelihoodField::from_grid(grid, &cfg.field);
-    refine_on_field(
-        scans,
-        poses,
-        alternatives,
-        &vec![None; scans.len()],
-        &field,
-        cfg,
-    )
+    refine_on_field(scans, poses, alternatives, &field, cfg)
 }
 
 /// [`refine_poses`] against a field already built (the refinement of a log read run by
-/// run builds it once), with a third start where `across_jumps[i]` has one (see
-/// [`poses_back_across_jumps`]).
+/// run builds it once).
 fn refine_on_field(
     scans: &[Scan],
     poses: &[Pose2],
     alternatives: &[Pose2],
-    across_jumps: &[Option<Pose2>],
     field: &LikelihoodField,
     cfg: &MapperConfig,
 ) -> Vec<Pose2> {
     scans
         .par_iter()
         .zip(poses.par_iter().zip(alternatives.par_iter()))
-        .zip(across_jumps.par_iter())
-        .map(|((scan, (&start, &alt)), &back)| {
+        .map(|(scan, (&start, &alt))| {
             let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
-            let mut best = hill_climb(field, start, &prepared.hits, &cfg.matcher);
-            let mut tried = vec![start];
-            for other in std::iter::once(alt).chain(back) {
-                let near = |p: &Pose2| {
-                    let d = p.between(other);
-                    d.translation_norm() < SAME_START.0 && d.theta.abs() < SAME_START.1
-                };
-                // A start within the climb's first step of the match found: a climb from
-                // there would begin where that one ended. (On Intel this skips two
-                // climbs in three of the second starts; 94 % of those end on the same
-                // pose to 5 mm.)
-                let e = best.pose.between(other);
-                if tried.iter().any(near)
-                    || (e.x.abs() < cfg.matcher.linear_step_m
-                        && e.y.abs() < cfg.matcher.linear_step_m
-                        && e.theta.abs() < cfg.matcher.angular_step_rad)
-                {
-                    continue;
-                }
-                tried.push(other);
-                let m = hill_climb(field, other, &prepared.hits, &cfg.matcher);
-                if m.score > best.score {
-                    best = m;
-                }
+            let m = hill_climb(field, start, &prepared.hits, &cfg.matcher);
+            let d = start.between(alt);
+            if d.translation_norm() < SAME_START.0 && d.theta.abs() < SAME_START.1 {
+                return m.pose;
             }
-            best.pose
+            // The second start lies within the climb's first step of the match found:
+            // a climb from there would begin where this one ended. (On Intel this skips
+            // two climbs in three of the second starts; 94 % of those end on the same
+            // pose to 5 mm.)
+            let e = m.pose.between(alt);
+            if e.x.abs() < cfg.matcher.linear_step_m
+                && e.y.abs() < cfg.matcher.linear_step_m
+                && e.theta.abs() < cfg.matcher.angular_step_rad
+            {
+                return m.pose;
+            }
+            let a = hill_climb(field, alt, &prepared.hits, &cfg.matcher);
+            if a.score > m.score {
+                a.pose
+            } else {
+                m.pose
+            }
         })
         .collect()
 }
@@ -371,7 +324,6 @@ pub fn map_log_cancellable(
     let processed = best.trajectory.to_vec();
     let odometry = scans.odometry();
     let (mut by_odometry, mut poses) = poses_from_odometry(&odometry, &processed);
-    let mut across_jumps = poses_back_across_jumps(&odometry, &processed, &cfg.motion);
     timings.filter_s = t0.elapsed().as_secs_f64();
     let render_cfg = |resolution_m| RenderConfig::of_mapper(cfg, resolution_m);
     // Back end: optimise the processed poses over loop closures; the skipped scans follow
@@ -413,7 +365,6 @@ pub fn map_log_cancellable(
         )?;
         if out.changed {
             (by_odometry, poses) = poses_from_odometry(&odometry, &out.processed);
-            across_jumps = poses_back_across_jumps(&odometry, &out.processed, &cfg.motion);
             if cfg.refine.enabled {
                 // The particle's map again, but at the optimised poses: the processed
                 // scans only (the skipped ones are not matched yet and would blur it).
@@ -460,18 +411,7 @@ pub fn map_log_cancellable(
             // The first pass also tries the odometry-only starts; later passes start from
             // the refined poses alone.
             let alternatives = if pass == 0 { &by_odometry } else { &poses };
-            let back: Vec<Option<Pose2>> = run
-                .clone()
-                .map(|k| across_jumps.get(&k).copied().filter(|_| pass == 0))
-                .collect();
-            let part = refine_on_field(
-                chunk,
-                &poses[run.clone()],
-                &alternatives[run],
-                &back,
-                &field,
-                cfg,
-            );
+            let part = refine_on_field(chunk, &poses[run.clone()], &alternatives[run], &field, cfg);
             let t = Instant::now();
             next.insert_all(
                 chunk
@@ -546,59 +486,4 @@ pub fn map_log_cancellable(
         frame_rotation_rad,
         odometry_bias,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::filter::MotionModelConfig;
-
-    /// A robot driving 0.1 m a scan along x for scans 0..=10, processed at 0 and 10 at the
-    /// truth; `odometry_jump_at` adds 1 m to the odometry's step into that scan.
-    fn drive(odometry_jump_at: Option<usize>) -> (Vec<Pose2>, Vec<Pose2>, Vec<(usize, Pose2)>) {
-        let truth: Vec<Pose2> = (0..=10)
-            .map(|k| Pose2::new(0.1 * k as f64, 0.0, 0.0))
-            .collect();
-        let odometry: Vec<Pose2> = (0..=10)
-            .map(|k| {
-                let jumped = odometry_jump_at.is_some_and(|j| k >= j);
-                Pose2::new(0.1 * k as f64 + if jumped { 1.0 } else { 0.0 }, 0.0, 0.0)
-            })
-            .collect();
-        let processed = vec![(0, truth[0]), (10, truth[10])];
-        (truth, odometry, processed)
-    }
-
-    #[test]
-    fn across_a_jump_the_scans_after_it_start_back_from_the_next_processed_scan() {
-        let (truth, odometry, processed) = drive(Some(6));
-        let motion = MotionModelConfig::default();
-        let back = poses_back_across_jumps(&odometry, &processed, &motion);
-        let (by_odometry, interpolated) = poses_from_odometry(&odometry, &processed);
-        for k in 1..10 {
-            let off = |p: Pose2| p.between(truth[k]).translation_norm();
-            let b = back[&k];
-            if k >= 6 {
-                // After the jump: the odometry back from scan 10 is right, the odometry
-                // from scan 0 a metre off and the interpolation in between.
-                assert!(off(b) < 1e-9, "scan {k}: {b:?}");
-                assert!(off(by_odometry[k]) > 0.99 && off(interpolated[k]) > 0.09);
-            } else {
-                assert!(off(by_odometry[k]) < 1e-9 && off(b) > 0.99, "scan {k}");
-            }
-        }
-        assert!(!back.contains_key(&10));
-    }
-
-    #[test]
-    fn without_a_jump_there_is_no_third_start() {
-        let (_, odometry, processed) = drive(None);
-        let back = poses_back_across_jumps(&odometry, &processed, &MotionModelConfig::default());
-        assert!(back.is_empty());
-        // Nor where the odometry is shorter than the processed list says.
-        assert!(
-            poses_back_across_jumps(&odometry[..5], &processed, &MotionModelConfig::default())
-                .is_empty()
-        );
-    }
 }

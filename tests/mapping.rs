@@ -328,10 +328,9 @@ fn odometry_faults_along_a_corridor_are_found_by_climbs_from_the_usual_failures(
     // With simulator seeds 3, 6 and 7 (not the bundled log's 1) some faults (a reverse at
     // scan 396 of seed 2 in a corridor, for one) move the scan along the walls: the local
     // agreement falls to 0.75-0.8 of the usual only, under the trigger's 0.8, and the
-    // wide search never ran. Measured without the probe: 0.80 / 0.31 / 0.76 m; with it
-    // 0.027 / 0.034 / 0.026 m (seed 2 stays at 0.52 m: a stall at scan 1063 in a
-    // corridor of doors, where the wide match 1 m on gains too little over the local one
-    // and another 1 m further scores as well).
+    // wide search never ran. Measured without the probe: 0.79 / 0.30 / 0.79 m; with it
+    // 0.050 / 0.033 / 0.037 m (seed 2 stays at 0.57 m, 1.20 m without: a stall at
+    // scan 1063 the probe does not catch).
     for seed in [3, 6, 7] {
         let b = faults_with_sim_seed(seed);
         let mut cfg = MapperConfig::default();
@@ -356,7 +355,7 @@ fn odometry_faults_along_a_corridor_are_found_by_climbs_from_the_usual_failures(
 #[test]
 fn a_lone_look_alike_closure_after_odometry_faults_does_not_bend_the_map() {
     // Simulator seed 4 of the fault log (README, "Lone closures"): the filter alone maps
-    // it (ATE 0.027 m, the start and the end within 5 cm of the truth). The back end finds
+    // it (ATE 0.117 m, the start and the end within 5 cm of the truth). The back end finds
     // one closure, scan 1546 into the start's submap, a look-alike match (score 0.61) that
     // is 21 standard deviations off the filter's poses; the six loosened jumps of the
     // faults let the chain take it, and the map bends by a metre (measured: 0.394 m).
@@ -377,27 +376,6 @@ fn a_lone_look_alike_closure_after_odometry_faults_does_not_bend_the_map() {
     assert!(stats.lone_closures >= 1);
     assert!(e < e_alone + 0.01, "ATE {e} m against {e_alone} m alone");
     assert!(e_taken > e + 0.2, "taken: {e_taken} m against {e} m");
-}
-
-#[test]
-fn the_scans_between_a_fault_and_the_search_that_corrected_it_follow_the_corrected_pose() {
-    // Simulator seed 4 of the fault log: the robot backs up at scan 783 while the
-    // odometry logs it driving on, and the wide search corrects that at the processed scan
-    // 807, one processed scan late (at 795 it found the match but did not take it). The
-    // scans between followed the odometry from scan 783 (or the interpolation of the
-    // correction) and were 1.37 m off; the refinement could not climb back from there
-    // (measured: ATE 0.117 m). Started also from scan 807's pose back along the odometry,
-    // they fit where the robot was (measured: ATE 0.027 m, scans 790-806 within 5 cm).
-    let b = faults_with_sim_seed(4);
-    let mut cfg = MapperConfig::default();
-    cfg.backend.enabled = false;
-    let (out, e) = map_bundled(&b, &cfg);
-    let worst = (790..807)
-        .map(|k| out.poses[k].between(b.truth[k].1).translation_norm())
-        .fold(0.0f64, f64::max);
-    eprintln!("faults, simulator seed 4: ATE {e:.4} m, scans 790-806 at most {worst:.3} m off");
-    assert!(e < 0.05, "ATE {e} m");
-    assert!(worst < 0.1, "scans 790-806 up to {worst} m off");
 }
 
 fn map_and_check(b: &Bundled, cfg: &MapperConfig) -> (f64, gridslam::check::CheckReport) {
