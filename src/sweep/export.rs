@@ -70,7 +70,7 @@ cpu_s,scans_per_s,process_peak_bytes,map_peak_bytes,trajectory_bytes,data_peak_b
 relations_used,relations_translation_mean_m,relations_translation_std_m,\
 relations_rotation_mean_deg,relations_rotation_std_deg,ate_rmse_m,rpe_translation_rmse_m,\
 rpe_rotation_rmse_deg,map_f1,map_wall_distance_m,diverged,check_agreement,check_stretches,\
-filter_only_relations_translation_mean_m,filter_only_ate_rmse_m";
+filter_only_relations_translation_mean_m,filter_only_ate_rmse_m,map_f1_aligned";
 
 fn opt<T: ToString>(v: Option<T>) -> String {
     v.map_or(String::new(), |v| v.to_string())
@@ -110,6 +110,7 @@ impl Exporter for CsvExporter {
                 opt(r.check_stretches),
                 opt(r.filter_only_relations_translation_mean_m),
                 opt(r.filter_only_ate_rmse_m),
+                opt(r.map_f1_aligned),
             ];
             out.push_str(&cells.join(","));
             out.push('\n');
@@ -208,6 +209,7 @@ impl Exporter for MarkdownExporter {
             ),
             ("rotation error (deg)".into(), |r| r.rotation_deg, 1.0, 2),
             ("map F1".into(), |r| r.map_f1, 1.0, 3),
+            ("map F1 aligned".into(), |r| r.map_f1_aligned, 1.0, 3),
             ("wall time (s)".into(), |r| r.wall_s, 1.0, 2),
             ("CPU time (s)".into(), |r| r.cpu_s, 1.0, 2),
             ("scans/s".into(), |r| r.scans_per_s, 1.0, 0),

@@ -53,6 +53,7 @@ pub(crate) fn fake_records() -> Vec<RunRecord> {
                     rpe_translation_rmse_m: None,
                     rpe_rotation_rmse_deg: None,
                     map_f1: None,
+                    map_f1_aligned: None,
                     map_wall_distance_m: None,
                     filter_only_relations_translation_mean_m: None,
                     filter_only_ate_rmse_m: None,

@@ -72,6 +72,10 @@ pub struct RunRecord {
     pub rpe_rotation_rmse_deg: Option<f64>,
     /// F1 of the final map's walls against the true map (observed walls).
     pub map_f1: Option<f64>,
+    /// The same after the rigid transform that aligns the run's trajectory to the truth
+    /// (the ATE's alignment; see `eval map --align`).
+    #[serde(default)]
+    pub map_f1_aligned: Option<f64>,
     /// Mean distance from the final map's walls to the nearest true wall, metres.
     pub map_wall_distance_m: Option<f64>,
     /// The filter alone: relations translation error (mean, metres) of the best particle's
@@ -229,6 +233,7 @@ fn run_one_observed(
         rpe_translation_rmse_m: None,
         rpe_rotation_rmse_deg: None,
         map_f1: None,
+        map_f1_aligned: None,
         map_wall_distance_m: None,
         filter_only_relations_translation_mean_m: None,
         filter_only_ate_rmse_m: None,
@@ -296,6 +301,12 @@ fn run_one_observed(
                         .map_err(eval_err)?;
                     record.map_f1 = finite(q.f1);
                     record.map_wall_distance_m = q.estimate_to_truth_mean_m.and_then(finite);
+                    let aligned = MapQualityOptions {
+                        alignment: Some(a.alignment),
+                        ..MapQualityOptions::default()
+                    };
+                    let q = evaluate_map(&estimate, true_map, aligned).map_err(eval_err)?;
+                    record.map_f1_aligned = finite(q.f1);
                 }
             }
         }

@@ -152,6 +152,9 @@ pub struct ParticleSummary {
     pub rotation_deg: Option<Spread>,
     /// Map F1.
     pub map_f1: Option<Spread>,
+    /// Map F1 after the ATE's alignment.
+    #[serde(default)]
+    pub map_f1_aligned: Option<Spread>,
     /// Wall time, seconds.
     pub wall_s: Option<Spread>,
     /// CPU time, seconds.
@@ -224,6 +227,7 @@ impl Summary {
                     filter_only_error: metric.and_then(|m| spread(&|r| m.of_filter_only(r))),
                     rotation_deg: spread(&|r| r.relations_rotation_mean_deg),
                     map_f1: spread(&|r| r.map_f1),
+                    map_f1_aligned: spread(&|r| r.map_f1_aligned),
                     wall_s: spread(&|r| Some(r.wall_s)),
                     cpu_s: spread(&|r| r.cpu_s),
                     scans_per_s: spread(&|r| r.scans_per_s),

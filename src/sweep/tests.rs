@@ -80,6 +80,13 @@ fn sharded_simulated_sweep_merges_to_the_unsharded_results() {
         assert!(r.rpe_translation_rmse_m.is_some());
         let f1 = r.map_f1.unwrap();
         assert!(f1 > 0.5 && f1 <= 1.0, "F1 {f1}");
+        // Aligned by the run's own ATE fit, the map scores within a few hundredths of
+        // the frames as they are on a small world (not identical: the fit moves it).
+        let aligned = r.map_f1_aligned.unwrap();
+        assert!(
+            aligned > 0.5 && aligned <= 1.0 && (aligned - f1).abs() < 0.1,
+            "{aligned} against {f1}"
+        );
         assert!(r.map_wall_distance_m.unwrap() < 0.5);
         assert_eq!(r.diverged, Some(false));
         assert!(r.relations_used.is_none());
