@@ -406,6 +406,19 @@ fn errors_name_the_file_line_or_flag() {
         .assert()
         .failure()
         .stderr(predicate::str::contains("missing.clf"));
+    // The operating system's reason once, not once per level of the error's chain.
+    let out = gridslam()
+        .args(["eval", "trajectory"])
+        .arg(tmp.path().join("missing.tum"))
+        .arg(tmp.path().join("missing_too.tum"))
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    let os_reason = std::fs::File::open(tmp.path().join("missing.tum"))
+        .unwrap_err()
+        .to_string();
+    assert!(stderr.contains("missing.tum"), "{stderr}");
+    assert_eq!(stderr.matches(os_reason.as_str()).count(), 1, "{stderr}");
     let bad = tmp.path().join("bad.clf");
     std::fs::write(
         &bad,

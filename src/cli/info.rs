@@ -33,7 +33,10 @@ pub fn run(log: &Path, input: &InputFlags) -> Result<()> {
             }
             Ok(())
         }
-        Err(e) if is_bag => say(format!("not mappable as read with these flags: {e:#}")),
+        Err(e) if is_bag => say(format!(
+            "not mappable as read with these flags: {}",
+            super::describe(&e)
+        )),
         Err(e) => Err(e),
     }
 }

@@ -63,6 +63,24 @@ pub fn is_broken_pipe(e: &anyhow::Error) -> bool {
     })
 }
 
+/// `e` and its causes joined by ": ", as `{:#}` prints them, but a cause whose text the
+/// message already holds only once: many errors print their source in their own message
+/// and also return it as their source, and the chain would repeat it ("cannot open 'x':
+/// No such file or directory (os error 2): No such file or directory (os error 2)").
+pub fn describe(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.is_empty() {
+            out = text;
+        } else if !out.contains(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
+}
+
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Map(args) => {
@@ -100,5 +118,24 @@ mod tests {
     #[test]
     fn cli_definition_is_consistent() {
         Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn an_error_that_prints_its_source_and_returns_it_names_the_cause_once() {
+        #[derive(Debug, thiserror::Error)]
+        #[error("cannot open 'x.tum': {source}")]
+        struct Open {
+            source: std::io::Error,
+        }
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = anyhow::Error::new(Open { source: io }).context("reading the trajectory");
+        assert_eq!(format!("{e:#}").matches("no such file").count(), 2);
+        assert_eq!(
+            describe(&e),
+            "reading the trajectory: cannot open 'x.tum': no such file"
+        );
+        // A cause the message does not hold is kept.
+        let plain = anyhow::anyhow!("disk full").context("writing map.pgm");
+        assert_eq!(describe(&plain), "writing map.pgm: disk full");
     }
 }
