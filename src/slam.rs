@@ -335,13 +335,7 @@ pub fn map_log_cancellable(
             Scans::Memory(s) => processed.iter().map(|&(i, _)| &s[i]).collect(),
             Scans::File(_) => kept.iter().collect(),
         };
-        let settings = SensorSettings {
-            max_usable_range_m: cfg.max_usable_range_m,
-            sensor: cfg.sensor,
-            limits: cfg.limits,
-            matcher: cfg.matcher,
-            motion: cfg.motion,
-        };
+        let settings = SensorSettings::of_mapper(cfg);
         // Each node's step in the filter, by scan.
         let step_at: HashMap<usize, &StepStats> = stats.iter().map(|s| (s.scan_index, s)).collect();
         let at_node = |i: &usize| step_at.get(i).copied();

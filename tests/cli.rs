@@ -433,33 +433,27 @@ fn errors_name_the_file_line_or_flag() {
         .failure()
         .stderr(predicate::str::contains("line 2"));
     let log = short_office_log(tmp.path(), 50);
-    gridslam()
-        .args(["map", "-q", "--particles", "0", "-o"])
-        .arg(tmp.path().join("o3"))
-        .arg(&log)
-        .assert()
-        .failure()
-        .stderr(predicate::str::contains("--particles"));
-    gridslam()
-        .args(["map", "-q", "--resample-threshold", "1.5", "-o"])
-        .arg(tmp.path().join("o4"))
-        .arg(&log)
-        .assert()
-        .failure()
-        .stderr(
-            predicate::str::contains("--resample-threshold")
-                .and(predicate::str::contains("(0, 1]")),
-        );
-    gridslam()
-        .args(["map", "-q", "--relocalisation-lost-fit", "0", "-o"])
-        .arg(tmp.path().join("o5"))
-        .arg(&log)
-        .assert()
-        .failure()
-        .stderr(
-            predicate::str::contains("--relocalisation-lost-fit")
-                .and(predicate::str::contains("backend.relocalisation_lost_fit")),
-        );
+    // A flag's bad value names the flag, and what it must be or its config key.
+    for (k, (flag, value, also)) in [
+        ("--particles", "0", "--particles"),
+        ("--resample-threshold", "1.5", "(0, 1]"),
+        (
+            "--relocalisation-lost-fit",
+            "0",
+            "backend.relocalisation_lost_fit",
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        gridslam()
+            .args(["map", "-q", flag, value, "-o"])
+            .arg(tmp.path().join(format!("o{}", k + 3)))
+            .arg(&log)
+            .assert()
+            .failure()
+            .stderr(predicate::str::contains(flag).and(predicate::str::contains(also)));
+    }
 }
 
 #[test]

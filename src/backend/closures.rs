@@ -102,6 +102,19 @@ pub struct SensorSettings {
     pub motion: crate::filter::MotionModelConfig,
 }
 
+impl SensorSettings {
+    /// The mapper's own settings of these.
+    pub fn of_mapper(cfg: &crate::filter::MapperConfig) -> Self {
+        SensorSettings {
+            max_usable_range_m: cfg.max_usable_range_m,
+            sensor: cfg.sensor,
+            limits: cfg.limits,
+            matcher: cfg.matcher,
+            motion: cfg.motion,
+        }
+    }
+}
+
 /// Matches every candidate; `None` where nothing in the window reached `cfg.min_score`.
 /// Submaps are rendered one at a time per worker, only when some candidate needs them,
 /// and dropped after their candidates are matched. The result is in candidate order and

@@ -384,12 +384,7 @@ pub fn close_loops(
     // Submap edges would hold a jump or a dead-reckoned stretch as rigid as the rest; the
     // scatter's information is not used there either.
     let breaks: Vec<bool> = (0..jumps.len())
-        .map(|k| {
-            jumps[k]
-                || relocalised[k]
-                || unconstrained.get(k).copied().unwrap_or(false)
-                || blind.get(k).copied().unwrap_or(false)
-        })
+        .map(|k| jumps[k] || relocalised[k] || on_odometry[k])
         .collect();
     // With the scatter's information, the chain at the fixed sigmas stays beside it as
     // the fallback the closure groups can ask for (`solve_with_fallback`).

@@ -147,14 +147,7 @@ mod tests {
     }
 
     fn settings() -> SensorSettings {
-        let m = MapperConfig::default();
-        SensorSettings {
-            max_usable_range_m: m.max_usable_range_m,
-            sensor: m.sensor,
-            limits: m.limits,
-            matcher: m.matcher,
-            motion: m.motion,
-        }
+        SensorSettings::of_mapper(&MapperConfig::default())
     }
 
     fn run(poses: &[Pose2], scans: &[Scan], odometry: &[Pose2]) -> Vec<Option<LocalMatch>> {

@@ -521,8 +521,8 @@ pub fn consistent_group(
 /// of the difference of two such (√2 times the closure's, from its information).
 struct Correction {
     pose: Pose2,
-    sd_m: f64,
-    sd_rad: f64,
+    /// [`difference_sd`] of the closure.
+    sd: (f64, f64),
 }
 
 /// The standard deviations (m, rad) of the difference of two closures like `e`: √2 times
@@ -543,23 +543,16 @@ fn within(d: Pose2, a: (f64, f64), b: (f64, f64), sigmas: f64) -> bool {
 impl Correction {
     fn of(chain: &PoseGraph, e: &super::pose_graph::Edge) -> Self {
         let now = chain.nodes[e.from].between(chain.nodes[e.to]);
-        let (sd_m, sd_rad) = difference_sd(e);
         Correction {
             pose: e.measurement.compose(now.inverse()),
-            sd_m,
-            sd_rad,
+            sd: difference_sd(e),
         }
     }
 
     /// Whether the two corrections differ by at most `sigmas` standard deviations, in
     /// translation and in heading.
     fn agrees(&self, other: &Correction, sigmas: f64) -> bool {
-        within(
-            self.pose.between(other.pose),
-            (self.sd_m, self.sd_rad),
-            (other.sd_m, other.sd_rad),
-            sigmas,
-        )
+        within(self.pose.between(other.pose), self.sd, other.sd, sigmas)
     }
 }
 
