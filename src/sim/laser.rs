@@ -24,6 +24,12 @@ pub struct LaserConfig {
     pub max_range_m: f64,
     /// The sensor's real range: beyond it nothing comes back, metres (SICK LMS: ~30 m).
     pub sensor_range_m: f64,
+    /// Field of view, degrees, centred on the robot's heading. Unset: the `FLASER` old
+    /// format's 180°, implied by `n_beams`. Set (a Hokuyo's 240° or 270°, a 360° scanner
+    /// such as a TurtleBot's), the scans are written as `ROBOTLASER1`, which carries the
+    /// geometry; a full 360° spaces the beams `360° / n_beams` apart (the first and the last
+    /// do not coincide), a narrower field `fov / (n_beams - 1)`.
+    pub field_of_view_deg: Option<f64>,
 }
 
 impl Default for LaserConfig {
@@ -32,6 +38,7 @@ impl Default for LaserConfig {
             n_beams: 180,
             max_range_m: 81.83,
             sensor_range_m: 30.0,
+            field_of_view_deg: None,
         }
     }
 }
@@ -56,12 +63,46 @@ impl LaserConfig {
                 reason: "must be smaller than laser.max_range_m (the no-return value)",
             });
         }
+        if let Some(fov) = self.field_of_view_deg {
+            if !(fov.is_finite() && fov > 0.0 && fov <= 360.0) || (fov < 360.0 && self.n_beams < 2)
+            {
+                return Err(SimError::InvalidConfig {
+                    field: "laser.field_of_view_deg",
+                    value: fov,
+                    reason: "must lie in (0, 360], with at least 2 beams below 360",
+                });
+            }
+        }
         Ok(())
     }
 
-    /// The beam geometry of the scans: `FLASER` old format with `n_beams` beams.
+    /// The beam geometry of the scans: the `FLASER` old format's with `n_beams` beams, or
+    /// `field_of_view_deg` centred on the heading.
     pub fn geometry(&self) -> LaserGeometry {
-        LaserGeometry::for_old_format(self.n_beams, self.max_range_m)
+        match self.field_of_view_deg {
+            None => LaserGeometry::for_old_format(self.n_beams, self.max_range_m),
+            Some(fov) => {
+                let gaps = if fov >= 360.0 {
+                    self.n_beams
+                } else {
+                    self.n_beams - 1
+                };
+                LaserGeometry {
+                    start_angle_rad: (-0.5 * fov).to_radians(),
+                    angle_increment_rad: (fov / gaps.max(1) as f64).to_radians(),
+                    max_range_m: self.max_range_m,
+                }
+            }
+        }
+    }
+
+    /// How the scans are written: `FLASER` when the old format implies the geometry,
+    /// `ROBOTLASER1` otherwise.
+    pub fn source(&self) -> crate::log::ScanSource {
+        match self.field_of_view_deg {
+            None => crate::log::ScanSource::Flaser,
+            Some(_) => crate::log::ScanSource::RobotLaser1,
+        }
     }
 }
 
@@ -254,6 +295,64 @@ mod tests {
             let got = cast_ray(&img, origin, a, 30.0).unwrap();
             assert!((got - true_range).abs() <= 0.05 / a.cos(), "{deg}°: {got}");
         }
+    }
+
+    #[test]
+    fn a_field_of_view_spreads_the_beams_centred_on_the_heading() {
+        let full = LaserConfig {
+            n_beams: 360,
+            field_of_view_deg: Some(360.0),
+            ..LaserConfig::default()
+        };
+        full.validate().unwrap();
+        let g = full.geometry();
+        // A full turn: 1° apart, from straight behind, the last one short of it again.
+        assert!((g.beam_angle(0).to_degrees() + 180.0).abs() < 1e-9);
+        assert!((g.angle_increment_rad.to_degrees() - 1.0).abs() < 1e-12);
+        assert!((g.beam_angle(359).to_degrees() - 179.0).abs() < 1e-9);
+        assert_eq!(full.source(), crate::log::ScanSource::RobotLaser1);
+        // A Hokuyo's 270° with 1081 beams: a quarter degree apart, both ends included.
+        let hokuyo = LaserConfig {
+            n_beams: 1081,
+            field_of_view_deg: Some(270.0),
+            ..LaserConfig::default()
+        };
+        let g = hokuyo.geometry();
+        assert!((g.beam_angle(0).to_degrees() + 135.0).abs() < 1e-9);
+        assert!((g.beam_angle(1080).to_degrees() - 135.0).abs() < 1e-9);
+        // Unset, the old format's geometry and line, as before.
+        let old = LaserConfig::default();
+        assert_eq!(old.geometry(), LaserGeometry::for_old_format(180, 81.83));
+        assert_eq!(old.source(), crate::log::ScanSource::Flaser);
+    }
+
+    #[test]
+    fn a_field_of_view_outside_a_full_turn_is_an_error_naming_it() {
+        for (fov, beams) in [
+            (0.0, 180),
+            (-90.0, 180),
+            (361.0, 180),
+            (f64::NAN, 180),
+            (180.0, 1),
+        ] {
+            let cfg = LaserConfig {
+                n_beams: beams,
+                field_of_view_deg: Some(fov),
+                ..LaserConfig::default()
+            };
+            let err = cfg.validate().unwrap_err().to_string();
+            assert!(
+                err.contains("laser.field_of_view_deg"),
+                "{fov} {beams}: {err}"
+            );
+        }
+        // One beam over a full turn is a valid (if useless) laser.
+        let one = LaserConfig {
+            n_beams: 1,
+            field_of_view_deg: Some(360.0),
+            ..LaserConfig::default()
+        };
+        one.validate().unwrap();
     }
 
     #[test]

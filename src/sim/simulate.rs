@@ -2,7 +2,7 @@
 
 use crate::export::{CellState, OccupancyImage};
 use crate::geometry::Pose2;
-use crate::log::{Scan, ScanSource};
+use crate::log::Scan;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use serde::{Deserialize, Serialize};
@@ -241,7 +241,7 @@ pub fn simulate(
             timestamp_s,
             logger_timestamp_s,
             host: "sim".to_string(),
-            source: ScanSource::Flaser,
+            source: cfg.laser.source(),
             line: 0,
         });
         truth.push((timestamp_s, pose));
@@ -257,6 +257,7 @@ pub fn simulate(
 mod tests {
     use super::*;
     use crate::geometry::{wrap_angle, Point2};
+    use crate::log::ScanSource;
     use crate::sim::{office_route, office_world};
 
     fn quick_cfg(seed: u64) -> SimConfig {
@@ -321,6 +322,52 @@ mod tests {
             assert_eq!(scan.geometry, LaserConfig::default().geometry());
         }
         assert_eq!(out.scans[0].odometry, out.truth[0].1);
+    }
+
+    #[test]
+    fn a_full_turn_laser_is_written_as_robotlaser1_and_read_back_with_its_geometry() {
+        let (world, route) = small_world();
+        let mut cfg = quick_cfg(4);
+        cfg.laser.n_beams = 360;
+        cfg.laser.field_of_view_deg = Some(360.0);
+        let out = simulate(&world, &route, &cfg).unwrap();
+        let mut w = crate::log::CarmenWriter::new(Vec::new());
+        w.write_header().unwrap();
+        for s in &out.scans {
+            assert_eq!(s.source, ScanSource::RobotLaser1);
+            w.write_scan(s).unwrap();
+        }
+        let bytes = w.into_inner();
+        let read: Vec<crate::log::Scan> = crate::log::CarmenReader::new(
+            std::io::Cursor::new(bytes),
+            "sim.clf",
+            crate::log::ReaderOptions::default(),
+        )
+        .filter_map(|r| match r.unwrap() {
+            crate::log::Record::Scan(s) => Some(s),
+            crate::log::Record::Param(_) => None,
+        })
+        .collect();
+        assert_eq!(read.len(), out.scans.len());
+        for (a, b) in out.scans.iter().zip(&read) {
+            assert_eq!(b.ranges.len(), 360);
+            assert!((a.geometry.start_angle_rad - b.geometry.start_angle_rad).abs() < 1e-12);
+            assert!(
+                (a.geometry.angle_increment_rad - b.geometry.angle_increment_rad).abs() < 1e-12
+            );
+            assert_eq!(a.ranges, b.ranges);
+        }
+        // Every beam, those behind the robot included, measures the world at its own angle.
+        let geometry = cfg.laser.geometry();
+        let (mut close, mut total) = (0usize, 0usize);
+        for (scan, (_, pose)) in read.iter().zip(&out.truth) {
+            let truth = cast_scan(&world, *pose, &geometry, 360, cfg.laser.sensor_range_m);
+            for (m, t) in scan.ranges.iter().zip(&truth) {
+                close += ((m - t).abs() < 0.06) as usize;
+                total += 1;
+            }
+        }
+        assert!(close as f64 > 0.98 * total as f64, "{close} of {total}");
     }
 
     #[test]
