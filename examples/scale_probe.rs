@@ -27,7 +27,7 @@ use gridslam::{Point2, Pose2};
 use std::io::Write;
 
 /// Bearing classes of the beams, degrees from the heading (upper bounds).
-const CLASSES: [f64; 4] = [20.0, 45.0, 70.0, 181.0];
+const CLASSES: [f64; 7] = [20.0, 45.0, 70.0, 110.0, 135.0, 160.0, 181.0];
 /// Step of the score's slope, metres.
 const H: f64 = 0.01;
 
