@@ -10,6 +10,8 @@
 #   fNNN  NNN beams over NNN degrees, the world's range and noise
 #   lds   360 beams over 360 degrees, 3.5 m, 3 cm noise, 0.22 m/s (a TurtleBot's LDS)
 #   urg   682 beams over 240 degrees, 5.6 m, 1.5 cm noise (a Hokuyo URG)
+#   rear  the bundled laser turned to look backwards (offset [0, 0, pi]): what a robot
+#         driving in reverse sees
 # FLAGS go to every `gridslam map`.
 set -euo pipefail
 world=${1:-maps/loop}
@@ -76,6 +78,8 @@ for laser in ${LASERS:-sick f240 f270 f360 lds urg}; do
         set_key "$d/sim.toml" laser max_range_m 6.0
         set_key "$d/sim.toml" range_noise sigma_m 0.015
         set_key "$d/sim.toml" range_noise rounding_m 0.001 ;;
+      rear)
+        set_key "$d/sim.toml" laser offset "[0.0, 0.0, 3.141592653589793]" ;;
       *) echo "unknown laser $laser" >&2; exit 2 ;;
     esac
     "$bin" simulate "$world/world.yaml" --route "$world/route.txt" --config "$d/sim.toml" \

@@ -1038,3 +1038,53 @@ fn the_particles_scatter_over_a_step_follows_the_filters_own_error_on_that_step(
         rms(low, 1)
     );
 }
+
+/// The office's world, route and settings simulated again with the laser mounted off the
+/// robot's origin (`[laser] offset`): 0.3 m ahead, 0.05 m to the left, turned 0.3 rad.
+fn office_with_laser_offset(offset: [f64; 3]) -> Bundled {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("maps/office");
+    let b = bundled("office");
+    let mut cfg: gridslam::sim::SimConfig =
+        toml::from_str(&std::fs::read_to_string(dir.join("sim.toml")).unwrap()).unwrap();
+    cfg.laser.offset = offset;
+    let text = std::fs::read_to_string(dir.join("route.txt")).unwrap();
+    let route = gridslam::sim::parse_waypoints(&text, "route.txt").unwrap();
+    let sim = gridslam::sim::simulate(&b.world, &route, &cfg).unwrap();
+    Bundled {
+        scans: sim.scans,
+        truth: sim.truth,
+        world: b.world,
+    }
+}
+
+#[test]
+fn a_laser_mounted_ahead_of_the_axle_and_turned_maps_as_one_on_it() {
+    // Every stage (filter, back end, refinement, render) takes the scans' endpoints through
+    // the laser's offset and turns the robot about its own origin. A stage that used the
+    // laser's pose for the robot's, or turned about the laser, would leave the trajectory
+    // off by the offset's lever arm at every turn (0.3 m here) and smear the walls.
+    let cfg = MapperConfig {
+        particles: 10,
+        ..MapperConfig::default()
+    };
+    let plain = office_with_laser_offset([0.0; 3]);
+    let mounted = office_with_laser_offset([0.3, 0.05, 0.3]);
+    assert!(mounted.scans.iter().all(|s| s.laser_offset.x == 0.3));
+    let (e_plain, q_plain) = map_and_measure(&plain, &cfg);
+    let (e_mounted, q_mounted) = map_and_measure(&mounted, &cfg);
+    println!(
+        "on the axle: ATE {e_plain:.4} m, F1 {:.3}; mounted: ATE {e_mounted:.4} m, F1 {:.3}",
+        q_plain.f1, q_mounted.f1
+    );
+    assert!(e_plain < 0.06, "{e_plain}");
+    assert!(
+        e_mounted < 1.5 * e_plain + 0.01,
+        "{e_mounted} against {e_plain}"
+    );
+    assert!(
+        q_mounted.f1 > q_plain.f1 - 0.05,
+        "{} against {}",
+        q_mounted.f1,
+        q_plain.f1
+    );
+}

@@ -30,6 +30,11 @@ pub struct LaserConfig {
     /// geometry; a full 360° spaces the beams `360° / n_beams` apart (the first and the last
     /// do not coincide), a narrower field `fov / (n_beams - 1)`.
     pub field_of_view_deg: Option<f64>,
+    /// Where the laser sits on the robot: `[x, y, theta]` in the robot frame (metres,
+    /// metres, radians; a laser 0.25 m ahead of the wheel axle is `[0.25, 0, 0]`). Scans
+    /// with an offset are written as `ROBOTLASER1`, which carries the laser's pose and the
+    /// robot's.
+    pub offset: [f64; 3],
 }
 
 impl Default for LaserConfig {
@@ -39,6 +44,7 @@ impl Default for LaserConfig {
             max_range_m: 81.83,
             sensor_range_m: 30.0,
             field_of_view_deg: None,
+            offset: [0.0; 3],
         }
     }
 }
@@ -61,6 +67,17 @@ impl LaserConfig {
                 field: "laser.sensor_range_m",
                 value: self.sensor_range_m,
                 reason: "must be smaller than laser.max_range_m (the no-return value)",
+            });
+        }
+        if let Some(&v) = self
+            .offset
+            .iter()
+            .find(|v| !v.is_finite() || v.abs() > 100.0)
+        {
+            return Err(SimError::InvalidConfig {
+                field: "laser.offset",
+                value: v,
+                reason: "must be finite and within 100 (m, m, rad)",
             });
         }
         if let Some(fov) = self.field_of_view_deg {
@@ -96,13 +113,20 @@ impl LaserConfig {
         }
     }
 
-    /// How the scans are written: `FLASER` when the old format implies the geometry,
-    /// `ROBOTLASER1` otherwise.
+    /// How the scans are written: `FLASER` when the old format implies the geometry and
+    /// the laser sits on the robot's origin, `ROBOTLASER1` otherwise.
     pub fn source(&self) -> crate::log::ScanSource {
-        match self.field_of_view_deg {
-            None => crate::log::ScanSource::Flaser,
-            Some(_) => crate::log::ScanSource::RobotLaser1,
+        if self.field_of_view_deg.is_none() && self.offset == [0.0; 3] {
+            crate::log::ScanSource::Flaser
+        } else {
+            crate::log::ScanSource::RobotLaser1
         }
+    }
+
+    /// The laser's pose on the robot.
+    pub fn offset_pose(&self) -> Pose2 {
+        let [x, y, theta] = self.offset;
+        Pose2::new(x, y, theta)
     }
 }
 

@@ -219,7 +219,7 @@ pub fn simulate(
         }
         let mut ranges = cast_scan(
             world,
-            pose,
+            pose.compose(cfg.laser.offset_pose()),
             &geometry,
             cfg.laser.n_beams,
             cfg.laser.sensor_range_m,
@@ -236,7 +236,7 @@ pub fn simulate(
         scans.push(Scan {
             ranges,
             geometry,
-            laser_offset: Pose2::IDENTITY,
+            laser_offset: cfg.laser.offset_pose(),
             odometry,
             timestamp_s,
             logger_timestamp_s,
@@ -368,6 +368,73 @@ mod tests {
             }
         }
         assert!(close as f64 > 0.98 * total as f64, "{close} of {total}");
+    }
+
+    #[test]
+    fn a_laser_off_the_robots_origin_is_written_with_its_pose_and_read_back() {
+        let (world, route) = small_world();
+        let mut cfg = quick_cfg(5);
+        cfg.laser.offset = [0.25, -0.05, 0.3];
+        let out = simulate(&world, &route, &cfg).unwrap();
+        let mut w = crate::log::CarmenWriter::new(Vec::new());
+        w.write_header().unwrap();
+        for s in &out.scans {
+            assert_eq!(s.source, ScanSource::RobotLaser1);
+            w.write_scan(s).unwrap();
+        }
+        let read: Vec<crate::log::Scan> = crate::log::CarmenReader::new(
+            std::io::Cursor::new(w.into_inner()),
+            "sim.clf",
+            crate::log::ReaderOptions::default(),
+        )
+        .filter_map(|r| match r.unwrap() {
+            crate::log::Record::Scan(s) => Some(s),
+            crate::log::Record::Param(_) => None,
+        })
+        .collect();
+        assert_eq!(read.len(), out.scans.len());
+        for (a, b) in out.scans.iter().zip(&read) {
+            let (p, q) = (a.laser_offset, b.laser_offset);
+            assert!(
+                (p.x - 0.25).abs() < 1e-9 && (p.y + 0.05).abs() < 1e-9,
+                "{p:?}"
+            );
+            assert!(
+                (q.x - p.x).abs() < 1e-9 && (q.y - p.y).abs() < 1e-9,
+                "{q:?}"
+            );
+            assert!(wrap_angle(q.theta - p.theta).abs() < 1e-9, "{q:?}");
+            assert!(wrap_angle(b.odometry.theta - a.odometry.theta).abs() < 1e-9);
+            assert!((b.odometry.x - a.odometry.x).abs() < 1e-9);
+        }
+        // The ranges are the laser's own: cast from the robot's pose composed with the
+        // offset, not from the robot's origin.
+        let geometry = cfg.laser.geometry();
+        let (mut close, mut close_origin, mut total) = (0usize, 0usize, 0usize);
+        for (scan, (_, pose)) in out.scans.iter().zip(&out.truth) {
+            let laser = cast_scan(
+                &world,
+                pose.compose(cfg.laser.offset_pose()),
+                &geometry,
+                180,
+                30.0,
+            );
+            let origin = cast_scan(&world, *pose, &geometry, 180, 30.0);
+            for ((m, t), o) in scan.ranges.iter().zip(&laser).zip(&origin) {
+                close += ((m - t).abs() < 0.06) as usize;
+                close_origin += ((m - o).abs() < 0.06) as usize;
+                total += 1;
+            }
+        }
+        assert!(close as f64 > 0.98 * total as f64, "{close} of {total}");
+        assert!(
+            (close_origin as f64) < 0.5 * total as f64,
+            "{close_origin} of {total}"
+        );
+        let mut bad = cfg.clone();
+        bad.laser.offset = [0.0, f64::NAN, 0.0];
+        let err = simulate(&world, &route, &bad).unwrap_err().to_string();
+        assert!(err.contains("laser.offset"), "{err}");
     }
 
     #[test]
