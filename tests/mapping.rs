@@ -1088,3 +1088,30 @@ fn a_laser_mounted_ahead_of_the_axle_and_turned_maps_as_one_on_it() {
         q_plain.f1
     );
 }
+
+#[test]
+fn a_laser_looking_backwards_maps_the_office_once_the_revealed_surfaces_are_left_out() {
+    // Looking backwards, every metre driven brings the side walls beside the robot into
+    // view, in unknown cells next to the walls mapped a metre back; the field pulls those
+    // endpoints onto them and the map comes out short, a few centimetres a metre
+    // (README, "Known limitation: a laser that sees behind"). The default leaves them out
+    // of the climb for such a laser.
+    let rear = office_with_laser_offset([0.0, 0.0, std::f64::consts::PI]);
+    let cfg = MapperConfig {
+        particles: 10,
+        ..MapperConfig::default()
+    };
+    let off = MapperConfig {
+        leave_out_revealed: gridslam::filter::LeaveOutRevealed::Off,
+        ..cfg.clone()
+    };
+    let (e_default, q_default) = map_and_measure(&rear, &cfg);
+    let (e_off, q_off) = map_and_measure(&rear, &off);
+    println!(
+        "rear laser: ATE {e_default:.4} m, F1 {:.3}; without the rule: ATE {e_off:.4} m, F1 {:.3}",
+        q_default.f1, q_off.f1
+    );
+    assert!(e_default < 0.06, "{e_default}");
+    assert!(q_default.f1 > 0.85, "{}", q_default.f1);
+    assert!(e_off > 0.3, "{e_off}");
+}

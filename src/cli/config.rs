@@ -4,7 +4,9 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use gridslam::backend::{BackendConfig, RobustLoss};
-use gridslam::filter::{GaussianSampling, MapperConfig, ProposalKind, WideSearchMode};
+use gridslam::filter::{
+    GaussianSampling, LeaveOutRevealed, MapperConfig, ProposalKind, WideSearchMode,
+};
 use std::path::PathBuf;
 
 /// The filter's parameters as flags. Each overrides the config file's value.
@@ -26,6 +28,12 @@ pub struct FilterFlags {
     /// particle's noise-free prediction outweighs N to 1 (default: take the latter).
     #[arg(long)]
     pub no_climb_restart: bool,
+    /// While the laser is carried back from where it looks, leave the endpoints on the
+    /// surfaces the motion revealed beside the robot out of the climb: `rear-laser` (for a
+    /// laser that looks backwards on the robot), `always` (also a forward laser on a robot
+    /// driving in reverse) or `off` (default rear-laser).
+    #[arg(long, value_name = "WHEN", value_parser = ["off", "rear-laser", "always"])]
+    pub leave_out_revealed: Option<String>,
     /// Map in the odometry frame as it is, not turned to put the first scan's walls
     /// along the grid (default: turned, and the outputs turned back).
     #[arg(long)]
@@ -457,6 +465,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("angular_update_rad", "--angular-update"),
     ("resample_threshold", "--resample-threshold"),
     ("restart_stuck_climbs", "--no-climb-restart"),
+    ("leave_out_revealed", "--leave-out-revealed"),
     ("align_to_walls", "--no-align"),
     ("ogain", "--ogain"),
     ("motion.srr", "--srr"),
@@ -579,6 +588,12 @@ impl FilterFlags {
         set!(self.resample_threshold, cfg.resample_threshold);
         if self.no_climb_restart {
             cfg.restart_stuck_climbs = false;
+        }
+        match self.leave_out_revealed.as_deref() {
+            Some("off") => cfg.leave_out_revealed = LeaveOutRevealed::Off,
+            Some("always") => cfg.leave_out_revealed = LeaveOutRevealed::Always,
+            Some(_) => cfg.leave_out_revealed = LeaveOutRevealed::RearLaser,
+            None => {}
         }
         if self.no_align {
             cfg.align_to_walls = false;

@@ -42,6 +42,14 @@ pub struct MapperConfig {
     /// prediction, and takes that end when the first one's smoothed weight would be below
     /// 1/N of it (log-likelihood gap over `ogain · N · ln N`).
     pub restart_stuck_climbs: bool,
+    /// Where the step since the last processed scan carries the laser back from where it
+    /// looks by half `linear_update_m` or more (a rear laser, a robot driving in reverse),
+    /// the endpoints a laser at the last processed position, turned as now, could not
+    /// have seen are left out of the hill climb: surfaces the motion revealed, which the
+    /// field would pull onto the mapped walls beside them (see `filter::revealed`). The
+    /// weights and the map use every endpoint. `rear-laser` (the default) makes the test
+    /// for lasers that look backwards on the robot only.
+    pub leave_out_revealed: super::revealed::LeaveOutRevealed,
     /// Map in the odometry frame turned so that the walls of the first scan run along the
     /// grid's axes (see `filter::axis_alignment`); the outputs are turned back.
     pub align_to_walls: bool,
@@ -112,6 +120,7 @@ impl Default for MapperConfig {
             ogain: 3.0,
             max_odometry_step_m: 5.0,
             restart_stuck_climbs: true,
+            leave_out_revealed: super::revealed::LeaveOutRevealed::RearLaser,
             align_to_walls: true,
             motion: MotionModelConfig::default(),
             matcher: MatcherConfig::default(),

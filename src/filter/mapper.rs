@@ -9,6 +9,7 @@ use super::motion_model::{MotionModelConfig, MotionPrior};
 use super::odometry_bias::{OdometryBias, OdometryBiasEstimate};
 use super::particle::Particle;
 use super::resampling::{low_variance_resample, neff, normalized_weights};
+use super::revealed::seen_from_last_position;
 use super::trajectory::Trajectory;
 use super::wide_search::{WideOutcome, WideSearch};
 use crate::geometry::{wrap_angle, Point2, Pose2};
@@ -536,15 +537,29 @@ impl Mapper {
                 |beams, (i, ((p, scratch), &step))| {
                     // Match: the mode of the observation likelihood near the predicted pose
                     // (G07 sec. IV, the scan-matching step of the improved proposal).
-                    let mut m = hill_climb(&p.field, p.pose, &prepared.hits, &cfg.matcher);
-                    let floor = cfg.matcher.unmatched_beam_log_likelihood;
                     let prev = p.last_processed_pose();
+                    let revealed_out = if cfg.leave_out_revealed.applies_to(prepared.laser_offset) {
+                        seen_from_last_position(
+                            &prepared.hits,
+                            &scan.geometry,
+                            scan.ranges.len(),
+                            prepared.laser_offset,
+                            prev,
+                            p.pose,
+                            0.5 * cfg.linear_update_m,
+                        )
+                    } else {
+                        None
+                    };
+                    let climb_hits = revealed_out.as_deref().unwrap_or(&prepared.hits);
+                    let mut m = hill_climb(&p.field, p.pose, climb_hits, &cfg.matcher);
+                    let floor = cfg.matcher.unmatched_beam_log_likelihood;
                     let prior = MotionPrior::new(&cfg.motion, prev, step);
                     let mut restarted = false;
                     if cfg.restart_stuck_climbs {
                         (m, restarted) = restart_stuck_climb(
                             &p.field,
-                            &prepared.hits,
+                            climb_hits,
                             m,
                             &prior,
                             &cfg.matcher,
@@ -558,6 +573,10 @@ impl Mapper {
                     // the learnt drift, with the noise the odometry showed where the scans
                     // were sharp (Thrun et al., Probabilistic Robotics, ch. 5: without a
                     // measurement the belief is the prediction).
+                    if revealed_out.is_some() {
+                        // The score of the whole scan, as every other match reports it.
+                        m.score = scan_score(&p.field, m.pose, &prepared.hits);
+                    }
                     let blind = cfg.matcher.is_blind(m.score, prepared.matched_beams);
                     let prediction = prev.compose(step);
                     let delta = (!blind).then(|| prediction.between(m.pose));

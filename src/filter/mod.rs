@@ -9,6 +9,7 @@ mod motion_model;
 mod odometry_bias;
 mod particle;
 mod resampling;
+mod revealed;
 mod trajectory;
 mod wide_search;
 
@@ -20,5 +21,6 @@ pub use motion_model::{MotionModelConfig, MotionPrior};
 pub use odometry_bias::{OdometryBias, OdometryBiasEstimate};
 pub use particle::Particle;
 pub use resampling::{low_variance_resample, neff, normalized_weights};
+pub use revealed::{seen_from_last_position, LeaveOutRevealed};
 pub use trajectory::Trajectory;
 pub use wide_search::{agreement, WideOutcome, WideSearch, WideSearchConfig, WideSearchMode};

@@ -1,0 +1,186 @@
+//! Endpoints on surfaces the robot's motion has just revealed, left out of the hill climb.
+//!
+//! A likelihood field is high next to the occupied cells the map has seen, whatever side
+//! they were seen from. An endpoint on a surface the map has never seen (it lies in
+//! unknown cells) therefore scores by its distance to the mapped structure next to it,
+//! and the climb moves the scan to bring it closer: a pull that says nothing about where
+//! the robot is. A laser that looks where the robot drives meets such surfaces only at the
+//! far end of its beams, few of them. A laser that looks against the motion (a rear laser,
+//! a robot driving in reverse) meets them right beside the robot: every metre driven
+//! brings the side walls next to it into view, in unknown cells a metre from the wall the
+//! last processed scan mapped, and the climb pulls the scan back onto it. On the bundled
+//! office with its laser turned to look backwards that pull is 9.6 mm per processed scan
+//! even with exact ranges and odometry, and the map comes out 4.5-5.8 % short (README,
+//! "Known limitation: a laser that sees behind").
+//!
+//! The surfaces revealed by the motion are those a laser at the last processed position,
+//! facing as it faces now, would not have had in its field of view. Whether an endpoint
+//! lies there depends on its bearing only, not on its range noise (a test of unknown cells
+//! would keep the noisy endpoints that fall short of a surface and drop the long ones, and
+//! pull the scan towards the surface). The test is made only where the step since the
+//! last processed scan carries the laser back from where it looks by at least half the
+//! processing distance (`linear_update_m`): a scan processed for a turn, or a laser
+//! looking where the robot drives, keeps every endpoint.
+//!
+//! By default ([`LeaveOutRevealed::RearLaser`]) the rule is made for lasers that look
+//! backwards on the robot only. With a forward laser it would act where the robot backs up:
+//! on FR079 (which does, for a few metres at a time) the relations median over seeds 0-4
+//! went from 0.0365 to 0.0376 m (the filter alone's from 0.0362 to 0.0381 m), and
+//! `maps/plain_corridor_loop` seed 1 from 0.046 to 0.056 m. `always` makes it for every
+//! laser.
+
+use crate::geometry::{Point2, Pose2};
+use crate::log::LaserGeometry;
+use serde::{Deserialize, Serialize};
+
+/// When the endpoints the motion revealed are left out of the climb.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LeaveOutRevealed {
+    /// Never: every climb uses every endpoint.
+    Off,
+    /// For a laser that looks backwards on the robot (its offset turned more than 90°),
+    /// while the robot drives forwards. Logs of lasers that look ahead are mapped as
+    /// without the rule.
+    RearLaser,
+    /// Whenever the laser is carried back from where it looks, a forward laser on a robot
+    /// driving in reverse included.
+    Always,
+}
+
+impl LeaveOutRevealed {
+    /// Whether the rule applies to a laser mounted at `laser_offset`.
+    pub fn applies_to(self, laser_offset: Pose2) -> bool {
+        match self {
+            LeaveOutRevealed::Off => false,
+            LeaveOutRevealed::RearLaser => laser_offset.theta.cos() < 0.0,
+            LeaveOutRevealed::Always => true,
+        }
+    }
+}
+
+/// The endpoints `hits` (robot frame) of a scan taken at `pose` that a laser at the last
+/// processed position (`last`), turned as it is now, would also have had in its field of
+/// view; `None` (keep them all) unless the step from `last` to `pose` carries the laser
+/// back from its looking direction by at least `min_back_m`. A field of view of a full
+/// turn keeps every endpoint.
+pub fn seen_from_last_position(
+    hits: &[[f32; 2]],
+    geometry: &LaserGeometry,
+    beams: usize,
+    laser_offset: Pose2,
+    last: Pose2,
+    pose: Pose2,
+    min_back_m: f64,
+) -> Option<Vec<[f32; 2]>> {
+    let d = last.between(pose);
+    // The laser's looking direction now, in the frame of the last processed pose.
+    let (s, c) = (d.theta + laser_offset.theta).sin_cos();
+    if d.x * c + d.y * s > -min_back_m || beams == 0 {
+        return None;
+    }
+    let first = geometry.start_angle_rad;
+    let end = geometry.beam_angle(beams - 1);
+    let (lo, hi) = (first.min(end), first.max(end));
+    if hi - lo + geometry.angle_increment_rad.abs() >= std::f64::consts::TAU - 1e-9 {
+        return None;
+    }
+    // From the robot frame at `pose` into the frame of that laser at the last position.
+    let there = Pose2::new(last.x, last.y, pose.theta).compose(laser_offset);
+    let to_there = there.inverse().compose(pose);
+    Some(
+        hits.iter()
+            .copied()
+            .filter(|&[x, y]| {
+                let q = to_there.transform_point(Point2::new(x as f64, y as f64));
+                let bearing = q.y.atan2(q.x);
+                bearing >= lo - 1e-9 && bearing <= hi + 1e-9
+            })
+            .collect(),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 181 beams over 180°, from -90°.
+    fn half_turn() -> LaserGeometry {
+        LaserGeometry::for_old_format(181, 81.83)
+    }
+
+    /// Endpoints 2 m from the laser every 10°, robot frame, for a laser on the origin
+    /// turned by `theta`.
+    fn ring(theta: f64) -> Vec<[f32; 2]> {
+        (-9..=9)
+            .map(|k| {
+                let a = theta + (k as f64 * 10.0).to_radians();
+                [(2.0 * a.cos()) as f32, (2.0 * a.sin()) as f32]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_laser_looking_back_while_the_robot_drives_on_loses_the_endpoints_beside_it() {
+        // The laser looks backwards; the robot drove 1 m forwards since the last processed
+        // scan. The endpoints at ±90° (beside the robot, now 1 m ahead of where the laser
+        // was) were behind that laser's field of view; those further back were in it.
+        let offset = Pose2::new(0.0, 0.0, std::f64::consts::PI);
+        let hits = ring(std::f64::consts::PI);
+        let last = Pose2::new(0.0, 0.0, 0.0);
+        let pose = Pose2::new(1.0, 0.0, 0.0);
+        let kept =
+            seen_from_last_position(&hits, &half_turn(), 181, offset, last, pose, 0.5).unwrap();
+        // Those within 60° of straight back (2 m · cos 60° = the 1 m driven), 11 to 13
+        // with the two on the line.
+        assert!((11..=13).contains(&kept.len()), "{}", kept.len());
+        for [x, _] in &kept {
+            // In the robot frame, the kept endpoints lie behind the last position's line.
+            assert!((*x as f64) < -1.0 + 1e-6, "{x}");
+        }
+        for h in &hits {
+            if !kept.contains(h) {
+                assert!((h[0] as f64) > -1.0, "{h:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn driving_where_the_laser_looks_turning_or_a_full_turn_keep_every_endpoint() {
+        let back = Pose2::new(0.0, 0.0, std::f64::consts::PI);
+        let ahead = Pose2::IDENTITY;
+        let last = Pose2::new(0.0, 0.0, 0.0);
+        // A forward laser, the robot 1 m on: nothing revealed beside it.
+        let pose = Pose2::new(1.0, 0.0, 0.0);
+        assert!(
+            seen_from_last_position(&ring(0.0), &half_turn(), 181, ahead, last, pose, 0.5)
+                .is_none()
+        );
+        // A rear laser on a scan processed for a turn (0.1 m back only).
+        let turned = Pose2::new(0.1, 0.0, 0.6);
+        assert!(seen_from_last_position(
+            &ring(std::f64::consts::PI),
+            &half_turn(),
+            181,
+            back,
+            last,
+            turned,
+            0.5
+        )
+        .is_none());
+        // A full turn sees everything from anywhere.
+        let full = LaserGeometry {
+            start_angle_rad: -std::f64::consts::PI,
+            angle_increment_rad: std::f64::consts::TAU / 360.0,
+            max_range_m: 30.0,
+        };
+        assert!(seen_from_last_position(&ring(0.0), &full, 360, back, last, pose, 0.5).is_none());
+        // A forward laser on a robot backing up 1 m: the rule applies, and the endpoints
+        // beside it are the ones left out.
+        let backed = Pose2::new(-1.0, 0.0, 0.0);
+        let kept = seen_from_last_position(&ring(0.0), &half_turn(), 181, ahead, last, backed, 0.5)
+            .unwrap();
+        assert!((11..=13).contains(&kept.len()), "{}", kept.len());
+        assert!(kept.iter().all(|[x, _]| (*x as f64) > 1.0 - 1e-6));
+    }
+}
