@@ -566,6 +566,10 @@ impl Mapper {
                             weighting,
                         );
                     }
+                    if revealed_out.is_some() {
+                        // The score of the whole scan, as every other match reports it.
+                        m.score = scan_score(&p.field, m.pose, &prepared.hits);
+                    }
                     // A scan that fits nowhere near the sample says nothing about where
                     // the particle is; its motion noise (GMapping's, 11° per metre) would
                     // then only spread the cloud, and the lineage kept later would carry a
@@ -573,10 +577,6 @@ impl Mapper {
                     // the learnt drift, with the noise the odometry showed where the scans
                     // were sharp (Thrun et al., Probabilistic Robotics, ch. 5: without a
                     // measurement the belief is the prediction).
-                    if revealed_out.is_some() {
-                        // The score of the whole scan, as every other match reports it.
-                        m.score = scan_score(&p.field, m.pose, &prepared.hits);
-                    }
                     let blind = cfg.matcher.is_blind(m.score, prepared.matched_beams);
                     let prediction = prev.compose(step);
                     let delta = (!blind).then(|| prediction.between(m.pose));
