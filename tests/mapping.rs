@@ -305,14 +305,16 @@ fn the_fault_log_maps_on_every_seed_when_the_wide_search_tests_the_odometry_not_
     }
 }
 
-/// The fault log's world, route and settings simulated with another seed: other faults at
-/// other places, a log this project did not tune on.
-fn faults_with_sim_seed(seed: u64) -> Bundled {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("maps/faults");
-    let b = bundled("faults");
+/// The bundled log `name`'s world, route and settings simulated again with `edit` applied
+/// to its `sim.toml`.
+fn resimulated(name: &str, edit: impl FnOnce(&mut gridslam::sim::SimConfig)) -> Bundled {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("maps")
+        .join(name);
+    let b = bundled(name);
     let mut cfg: gridslam::sim::SimConfig =
         toml::from_str(&std::fs::read_to_string(dir.join("sim.toml")).unwrap()).unwrap();
-    cfg.seed = seed;
+    edit(&mut cfg);
     let text = std::fs::read_to_string(dir.join("route.txt")).unwrap();
     let route = gridslam::sim::parse_waypoints(&text, "route.txt").unwrap();
     let sim = gridslam::sim::simulate(&b.world, &route, &cfg).unwrap();
@@ -321,6 +323,12 @@ fn faults_with_sim_seed(seed: u64) -> Bundled {
         truth: sim.truth,
         world: b.world,
     }
+}
+
+/// The fault log's world, route and settings simulated with another seed: other faults at
+/// other places, a log this project did not tune on.
+fn faults_with_sim_seed(seed: u64) -> Bundled {
+    resimulated("faults", |cfg| cfg.seed = seed)
 }
 
 #[test]
@@ -1040,21 +1048,9 @@ fn the_particles_scatter_over_a_step_follows_the_filters_own_error_on_that_step(
 }
 
 /// The office's world, route and settings simulated again with the laser mounted off the
-/// robot's origin (`[laser] offset`): 0.3 m ahead, 0.05 m to the left, turned 0.3 rad.
+/// robot's origin (`[laser] offset`, robot frame: x, y, theta).
 fn office_with_laser_offset(offset: [f64; 3]) -> Bundled {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("maps/office");
-    let b = bundled("office");
-    let mut cfg: gridslam::sim::SimConfig =
-        toml::from_str(&std::fs::read_to_string(dir.join("sim.toml")).unwrap()).unwrap();
-    cfg.laser.offset = offset;
-    let text = std::fs::read_to_string(dir.join("route.txt")).unwrap();
-    let route = gridslam::sim::parse_waypoints(&text, "route.txt").unwrap();
-    let sim = gridslam::sim::simulate(&b.world, &route, &cfg).unwrap();
-    Bundled {
-        scans: sim.scans,
-        truth: sim.truth,
-        world: b.world,
-    }
+    resimulated("office", |cfg| cfg.laser.offset = offset)
 }
 
 #[test]

@@ -324,22 +324,16 @@ mod tests {
         assert_eq!(out.scans[0].odometry, out.truth[0].1);
     }
 
-    #[test]
-    fn a_full_turn_laser_is_written_as_robotlaser1_and_read_back_with_its_geometry() {
-        let (world, route) = small_world();
-        let mut cfg = quick_cfg(4);
-        cfg.laser.n_beams = 360;
-        cfg.laser.field_of_view_deg = Some(360.0);
-        let out = simulate(&world, &route, &cfg).unwrap();
+    /// `scans` written as CARMEN (each one a `ROBOTLASER1` line) and read back.
+    fn written_as_robotlaser1_and_read_back(scans: &[Scan]) -> Vec<Scan> {
         let mut w = crate::log::CarmenWriter::new(Vec::new());
         w.write_header().unwrap();
-        for s in &out.scans {
+        for s in scans {
             assert_eq!(s.source, ScanSource::RobotLaser1);
             w.write_scan(s).unwrap();
         }
-        let bytes = w.into_inner();
-        let read: Vec<crate::log::Scan> = crate::log::CarmenReader::new(
-            std::io::Cursor::new(bytes),
+        crate::log::CarmenReader::new(
+            std::io::Cursor::new(w.into_inner()),
             "sim.clf",
             crate::log::ReaderOptions::default(),
         )
@@ -347,7 +341,17 @@ mod tests {
             crate::log::Record::Scan(s) => Some(s),
             crate::log::Record::Param(_) => None,
         })
-        .collect();
+        .collect()
+    }
+
+    #[test]
+    fn a_full_turn_laser_is_written_as_robotlaser1_and_read_back_with_its_geometry() {
+        let (world, route) = small_world();
+        let mut cfg = quick_cfg(4);
+        cfg.laser.n_beams = 360;
+        cfg.laser.field_of_view_deg = Some(360.0);
+        let out = simulate(&world, &route, &cfg).unwrap();
+        let read = written_as_robotlaser1_and_read_back(&out.scans);
         assert_eq!(read.len(), out.scans.len());
         for (a, b) in out.scans.iter().zip(&read) {
             assert_eq!(b.ranges.len(), 360);
@@ -376,22 +380,7 @@ mod tests {
         let mut cfg = quick_cfg(5);
         cfg.laser.offset = [0.25, -0.05, 0.3];
         let out = simulate(&world, &route, &cfg).unwrap();
-        let mut w = crate::log::CarmenWriter::new(Vec::new());
-        w.write_header().unwrap();
-        for s in &out.scans {
-            assert_eq!(s.source, ScanSource::RobotLaser1);
-            w.write_scan(s).unwrap();
-        }
-        let read: Vec<crate::log::Scan> = crate::log::CarmenReader::new(
-            std::io::Cursor::new(w.into_inner()),
-            "sim.clf",
-            crate::log::ReaderOptions::default(),
-        )
-        .filter_map(|r| match r.unwrap() {
-            crate::log::Record::Scan(s) => Some(s),
-            crate::log::Record::Param(_) => None,
-        })
-        .collect();
+        let read = written_as_robotlaser1_and_read_back(&out.scans);
         assert_eq!(read.len(), out.scans.len());
         for (a, b) in out.scans.iter().zip(&read) {
             let (p, q) = (a.laser_offset, b.laser_offset);
