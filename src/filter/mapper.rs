@@ -526,6 +526,7 @@ impl Mapper {
             smoothing: cfg.ogain * n as f64,
             particles: n,
         };
+        let leave_out_revealed = cfg.leave_out_revealed.applies_to(scan.laser_offset);
         let results: Vec<Result<StepResult, GridError>> = self
             .particles
             .par_iter_mut()
@@ -538,19 +539,17 @@ impl Mapper {
                     // Match: the mode of the observation likelihood near the predicted pose
                     // (G07 sec. IV, the scan-matching step of the improved proposal).
                     let prev = p.last_processed_pose();
-                    let revealed_out = if cfg.leave_out_revealed.applies_to(prepared.laser_offset) {
-                        seen_from_last_position(
-                            &prepared.hits,
-                            &scan.geometry,
-                            scan.ranges.len(),
-                            prepared.laser_offset,
-                            prev,
-                            p.pose,
-                            0.5 * cfg.linear_update_m,
-                        )
-                    } else {
-                        None
-                    };
+                    let revealed_out = leave_out_revealed
+                        .then(|| {
+                            seen_from_last_position(
+                                &prepared.hits,
+                                scan,
+                                prev,
+                                p.pose,
+                                0.5 * cfg.linear_update_m,
+                            )
+                        })
+                        .flatten();
                     let climb_hits = revealed_out.as_deref().unwrap_or(&prepared.hits);
                     let mut m = hill_climb(&p.field, p.pose, climb_hits, &cfg.matcher);
                     let floor = cfg.matcher.unmatched_beam_log_likelihood;

@@ -30,7 +30,7 @@
 //! laser.
 
 use crate::geometry::{Point2, Pose2};
-use crate::log::LaserGeometry;
+use crate::log::Scan;
 use serde::{Deserialize, Serialize};
 
 /// When the endpoints the motion revealed are left out of the climb.
@@ -59,23 +59,22 @@ impl LeaveOutRevealed {
     }
 }
 
-/// The endpoints `hits` (robot frame) of a scan taken at `pose` that a laser at the last
-/// processed position (`last`), turned as it is now, would also have had in its field of
-/// view; `None` (keep them all) unless the step from `last` to `pose` carries the laser
+/// The endpoints `hits` (robot frame) of `scan`, taken at `pose`, that its laser at the
+/// last processed position (`last`), turned as it is now, would also have had in its field
+/// of view; `None` (keep them all) unless the step from `last` to `pose` carries the laser
 /// back from its looking direction by at least `min_back_m`. A field of view of a full
 /// turn keeps every endpoint.
 pub fn seen_from_last_position(
     hits: &[[f32; 2]],
-    geometry: &LaserGeometry,
-    beams: usize,
-    laser_offset: Pose2,
+    scan: &Scan,
     last: Pose2,
     pose: Pose2,
     min_back_m: f64,
 ) -> Option<Vec<[f32; 2]>> {
+    let (geometry, offset, beams) = (&scan.geometry, scan.laser_offset, scan.ranges.len());
     let d = last.between(pose);
     // The laser's looking direction now, in the frame of the last processed pose.
-    let (s, c) = (d.theta + laser_offset.theta).sin_cos();
+    let (s, c) = (d.theta + offset.theta).sin_cos();
     if d.x * c + d.y * s > -min_back_m || beams == 0 {
         return None;
     }
@@ -86,7 +85,7 @@ pub fn seen_from_last_position(
         return None;
     }
     // From the robot frame at `pose` into the frame of that laser at the last position.
-    let there = Pose2::new(last.x, last.y, pose.theta).compose(laser_offset);
+    let there = Pose2::new(last.x, last.y, pose.theta).compose(offset);
     let to_there = there.inverse().compose(pose);
     Some(
         hits.iter()
@@ -103,10 +102,15 @@ pub fn seen_from_last_position(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::log::LaserGeometry;
+    use std::f64::consts::PI;
 
-    /// 181 beams over 180°, from -90°.
-    fn half_turn() -> LaserGeometry {
-        LaserGeometry::for_old_format(181, 81.83)
+    /// A scan of 181 beams over 180° from a laser mounted at `offset`.
+    fn half_turn(offset: Pose2) -> Scan {
+        Scan {
+            laser_offset: offset,
+            ..Scan::test_flaser(vec![2.0; 181], Pose2::IDENTITY, 0.0)
+        }
     }
 
     /// Endpoints 2 m from the laser every 10°, robot frame, for a laser on the origin
@@ -125,12 +129,11 @@ mod tests {
         // The laser looks backwards; the robot drove 1 m forwards since the last processed
         // scan. The endpoints at ±90° (beside the robot, now 1 m ahead of where the laser
         // was) were behind that laser's field of view; those further back were in it.
-        let offset = Pose2::new(0.0, 0.0, std::f64::consts::PI);
-        let hits = ring(std::f64::consts::PI);
+        let scan = half_turn(Pose2::new(0.0, 0.0, PI));
+        let hits = ring(PI);
         let last = Pose2::new(0.0, 0.0, 0.0);
         let pose = Pose2::new(1.0, 0.0, 0.0);
-        let kept =
-            seen_from_last_position(&hits, &half_turn(), 181, offset, last, pose, 0.5).unwrap();
+        let kept = seen_from_last_position(&hits, &scan, last, pose, 0.5).unwrap();
         // Those within 60° of straight back (2 m · cos 60° = the 1 m driven), 11 to 13
         // with the two on the line.
         assert!((11..=13).contains(&kept.len()), "{}", kept.len());
@@ -147,39 +150,30 @@ mod tests {
 
     #[test]
     fn driving_where_the_laser_looks_turning_or_a_full_turn_keep_every_endpoint() {
-        let back = Pose2::new(0.0, 0.0, std::f64::consts::PI);
-        let ahead = Pose2::IDENTITY;
+        let back = half_turn(Pose2::new(0.0, 0.0, PI));
+        let ahead = half_turn(Pose2::IDENTITY);
         let last = Pose2::new(0.0, 0.0, 0.0);
         // A forward laser, the robot 1 m on: nothing revealed beside it.
         let pose = Pose2::new(1.0, 0.0, 0.0);
-        assert!(
-            seen_from_last_position(&ring(0.0), &half_turn(), 181, ahead, last, pose, 0.5)
-                .is_none()
-        );
+        assert!(seen_from_last_position(&ring(0.0), &ahead, last, pose, 0.5).is_none());
         // A rear laser on a scan processed for a turn (0.1 m back only).
         let turned = Pose2::new(0.1, 0.0, 0.6);
-        assert!(seen_from_last_position(
-            &ring(std::f64::consts::PI),
-            &half_turn(),
-            181,
-            back,
-            last,
-            turned,
-            0.5
-        )
-        .is_none());
+        assert!(seen_from_last_position(&ring(PI), &back, last, turned, 0.5).is_none());
         // A full turn sees everything from anywhere.
-        let full = LaserGeometry {
-            start_angle_rad: -std::f64::consts::PI,
-            angle_increment_rad: std::f64::consts::TAU / 360.0,
-            max_range_m: 30.0,
+        let full = Scan {
+            geometry: LaserGeometry {
+                start_angle_rad: -PI,
+                angle_increment_rad: std::f64::consts::TAU / 360.0,
+                max_range_m: 30.0,
+            },
+            ranges: vec![2.0; 360],
+            ..back.clone()
         };
-        assert!(seen_from_last_position(&ring(0.0), &full, 360, back, last, pose, 0.5).is_none());
+        assert!(seen_from_last_position(&ring(0.0), &full, last, pose, 0.5).is_none());
         // A forward laser on a robot backing up 1 m: the rule applies, and the endpoints
         // beside it are the ones left out.
         let backed = Pose2::new(-1.0, 0.0, 0.0);
-        let kept = seen_from_last_position(&ring(0.0), &half_turn(), 181, ahead, last, backed, 0.5)
-            .unwrap();
+        let kept = seen_from_last_position(&ring(0.0), &ahead, last, backed, 0.5).unwrap();
         assert!((11..=13).contains(&kept.len()), "{}", kept.len());
         assert!(kept.iter().all(|[x, _]| (*x as f64) > 1.0 - 1e-6));
     }

@@ -344,6 +344,33 @@ mod tests {
         .collect()
     }
 
+    /// The share of the ranges of `scans` within 6 cm of a laser cast from `laser_pose` of
+    /// each scan's true pose, in `world`, with the beams of `laser`.
+    fn share_within_6cm(
+        world: &OccupancyImage,
+        scans: &[Scan],
+        truth: &[(f64, Pose2)],
+        laser: &LaserConfig,
+        laser_pose: impl Fn(Pose2) -> Pose2,
+    ) -> f64 {
+        let geometry = laser.geometry();
+        let (mut close, mut total) = (0usize, 0usize);
+        for (scan, (_, pose)) in scans.iter().zip(truth) {
+            let cast = cast_scan(
+                world,
+                laser_pose(*pose),
+                &geometry,
+                laser.n_beams,
+                laser.sensor_range_m,
+            );
+            for (m, t) in scan.ranges.iter().zip(&cast) {
+                close += ((m - t).abs() < 0.06) as usize;
+                total += 1;
+            }
+        }
+        close as f64 / total.max(1) as f64
+    }
+
     #[test]
     fn a_full_turn_laser_is_written_as_robotlaser1_and_read_back_with_its_geometry() {
         let (world, route) = small_world();
@@ -362,16 +389,8 @@ mod tests {
             assert_eq!(a.ranges, b.ranges);
         }
         // Every beam, those behind the robot included, measures the world at its own angle.
-        let geometry = cfg.laser.geometry();
-        let (mut close, mut total) = (0usize, 0usize);
-        for (scan, (_, pose)) in read.iter().zip(&out.truth) {
-            let truth = cast_scan(&world, *pose, &geometry, 360, cfg.laser.sensor_range_m);
-            for (m, t) in scan.ranges.iter().zip(&truth) {
-                close += ((m - t).abs() < 0.06) as usize;
-                total += 1;
-            }
-        }
-        assert!(close as f64 > 0.98 * total as f64, "{close} of {total}");
+        let close = share_within_6cm(&world, &read, &out.truth, &cfg.laser, |p| p);
+        assert!(close > 0.98, "{close}");
     }
 
     #[test]
@@ -398,28 +417,13 @@ mod tests {
         }
         // The ranges are the laser's own: cast from the robot's pose composed with the
         // offset, not from the robot's origin.
-        let geometry = cfg.laser.geometry();
-        let (mut close, mut close_origin, mut total) = (0usize, 0usize, 0usize);
-        for (scan, (_, pose)) in out.scans.iter().zip(&out.truth) {
-            let laser = cast_scan(
-                &world,
-                pose.compose(cfg.laser.offset_pose()),
-                &geometry,
-                180,
-                30.0,
-            );
-            let origin = cast_scan(&world, *pose, &geometry, 180, 30.0);
-            for ((m, t), o) in scan.ranges.iter().zip(&laser).zip(&origin) {
-                close += ((m - t).abs() < 0.06) as usize;
-                close_origin += ((m - o).abs() < 0.06) as usize;
-                total += 1;
-            }
-        }
-        assert!(close as f64 > 0.98 * total as f64, "{close} of {total}");
-        assert!(
-            (close_origin as f64) < 0.5 * total as f64,
-            "{close_origin} of {total}"
-        );
+        let offset = cfg.laser.offset_pose();
+        let close = share_within_6cm(&world, &out.scans, &out.truth, &cfg.laser, |p| {
+            p.compose(offset)
+        });
+        let close_origin = share_within_6cm(&world, &out.scans, &out.truth, &cfg.laser, |p| p);
+        assert!(close > 0.98, "{close}");
+        assert!(close_origin < 0.5, "{close_origin}");
         let mut bad = cfg.clone();
         bad.laser.offset = [0.0, f64::NAN, 0.0];
         let err = simulate(&world, &route, &bad).unwrap_err().to_string();
