@@ -5,7 +5,9 @@
 use crate::backend::{close_loops, BackendError, BackendOutput, SensorSettings};
 use crate::check::{check_map, CheckError, CheckReport, ScanChecker};
 use crate::export::StampedPose;
-use crate::filter::{Mapper, MapperConfig, MapperError, OdometryBiasEstimate, StepStats};
+use crate::filter::{
+    Mapper, MapperConfig, MapperError, MotionModelConfig, OdometryBiasEstimate, StepStats,
+};
 use crate::geometry::{wrap_angle, Pose2};
 use crate::grid::TiledGrid;
 use crate::log::{LogError, Scan, Scans};
@@ -122,23 +124,77 @@ pub struct Timings {
     pub check_s: f64,
 }
 
-/// Pose of every scan from the processed poses, two ways. A processed scan gets its pose
-/// in both. A skipped scan after processed scan `j` gets
-/// - (first) `j`'s pose composed with the odometry since `j` (GMapping's behaviour), and
-/// - (second) that plus the share `(k - j) / (n - j)` of the correction the filter applied
-///   at the next processed scan `n` (the difference between `n`'s pose and where the
-///   odometry from `j` put it).
+/// Where the refinement of every scan starts: the processed scans at their poses, the
+/// skipped ones three ways (see [`refinement_starts`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefinementStarts {
+    /// The last processed pose composed with the odometry since (GMapping's pose of a
+    /// skipped scan).
+    pub by_odometry: Vec<Pose2>,
+    /// That plus the correction at the next processed scan shared out by scan count.
+    pub by_scans: Vec<Pose2>,
+    /// That plus the correction shared out by the odometry's motion.
+    pub by_motion: Vec<Pose2>,
+}
+
+impl RefinementStarts {
+    /// The starts after the first: the climbs try them where they differ.
+    fn alternatives(&self) -> [&[Pose2]; 2] {
+        [&self.by_odometry, &self.by_motion]
+    }
+}
+
+/// Pose of every scan from the processed poses, three ways. A processed scan gets its pose
+/// in all three. A skipped scan `k` after processed scan `j` gets
+/// - `by_odometry`: `j`'s pose composed with the odometry since `j` (GMapping's behaviour);
+/// - `by_scans`: that plus the share `(k - j) / (n - j)` of the correction the filter
+///   applied at the next processed scan `n` (the difference between `n`'s pose and where
+///   the odometry from `j` put it);
+/// - `by_motion`: that plus the share of the correction that the odometry's motion from
+///   `j` to `k` holds of its motion from `j` to `n`: for the position, of the distance it
+///   logged; for the heading, of its heading noise in the motion model (`stt·|dθ| +
+///   srt·|d|` over the scans' steps). Where it logged no motion, the share of the scans.
 ///
-/// When the odometry drifted or reversed between `j` and `n`, the second follows the
-/// scans; when it jumped once, the first is right up to the jump. The refinement tries
-/// both. Scans after the last processed one follow the odometry in both. `odometry` is
-/// every scan's odometry pose.
-pub fn poses_from_odometry(
+/// Each is right for one way odometry fails. When it jumped once, `by_odometry` is right up
+/// to the jump. When it stood while the robot moved (a stall), the missing motion is spread
+/// over time, as `by_scans` spreads it. When it logged the wrong motion (backing up logged
+/// as forward, slip, a wrong scale), the error lies where it moved and not where it stood
+/// or turned in place, as in `by_motion`. The refinement tries them all. Scans after the
+/// last processed one follow the odometry in all three. `odometry` is every scan's
+/// odometry pose.
+pub fn refinement_starts(
     odometry: &[Pose2],
     processed: &[(usize, Pose2)],
-) -> (Vec<Pose2>, Vec<Pose2>) {
-    let mut by_odometry = Vec::with_capacity(odometry.len());
-    let mut interpolated = Vec::with_capacity(odometry.len());
+    motion: &MotionModelConfig,
+) -> RefinementStarts {
+    // How far the odometry moved and how much heading noise it gathered up to each scan.
+    let mut travelled = Vec::with_capacity(odometry.len());
+    let mut total = (0.0, 0.0);
+    for (k, &o) in odometry.iter().enumerate() {
+        if let Some(&previous) = k.checked_sub(1).and_then(|p| odometry.get(p)) {
+            let step = previous.between(o);
+            let heading_sigma = motion.sigmas(step).2;
+            if step.translation_norm().is_finite() && heading_sigma.is_finite() {
+                total.0 += step.translation_norm();
+                total.1 += heading_sigma;
+            }
+        }
+        travelled.push(total);
+    }
+    let by_scans = |k: usize, j: usize, n: usize| (k - j) as f64 / (n - j) as f64;
+    let by_motion = |k: usize, j: usize, n: usize, part: fn((f64, f64)) -> f64| {
+        let whole = part(travelled[n]) - part(travelled[j]);
+        if whole > 1e-9 {
+            (part(travelled[k]) - part(travelled[j])) / whole
+        } else {
+            by_scans(k, j, n)
+        }
+    };
+    let mut starts = RefinementStarts {
+        by_odometry: Vec::with_capacity(odometry.len()),
+        by_scans: Vec::with_capacity(odometry.len()),
+        by_motion: Vec::with_capacity(odometry.len()),
+    };
     let mut next = 0;
     let mut anchor: Option<(usize, Pose2)> = None;
     for (k, &scan_odometry) in odometry.iter().enumerate() {
@@ -146,41 +202,53 @@ pub fn poses_from_odometry(
             anchor = Some(processed[next]);
             next += 1;
         }
-        let (odo, interp) = match anchor {
-            Some((j, p)) => {
-                let odo = p.compose(odometry[j].between(scan_odometry));
-                let interp = match processed.get(next) {
-                    Some(&(n, pn)) if k > j => {
-                        let predicted = p.compose(odometry[j].between(odometry[n]));
-                        let share = (k - j) as f64 / (n - j) as f64;
-                        Pose2::new(
-                            odo.x + share * (pn.x - predicted.x),
-                            odo.y + share * (pn.y - predicted.y),
-                            odo.theta + share * wrap_angle(pn.theta - predicted.theta),
-                        )
-                    }
-                    _ => odo,
-                };
-                (odo, interp)
-            }
-            None => (scan_odometry, scan_odometry),
+        let Some((j, p)) = anchor else {
+            starts.by_odometry.push(scan_odometry);
+            starts.by_scans.push(scan_odometry);
+            starts.by_motion.push(scan_odometry);
+            continue;
         };
-        by_odometry.push(odo);
-        interpolated.push(interp);
+        let odo = p.compose(odometry[j].between(scan_odometry));
+        let (scans_share, motion_share) = match processed.get(next) {
+            Some(&(n, pn)) if k > j && n < odometry.len() => {
+                let predicted = p.compose(odometry[j].between(odometry[n]));
+                let correction = Pose2::new(
+                    pn.x - predicted.x,
+                    pn.y - predicted.y,
+                    wrap_angle(pn.theta - predicted.theta),
+                );
+                let shared = |position: f64, heading: f64| {
+                    Pose2::new(
+                        odo.x + position * correction.x,
+                        odo.y + position * correction.y,
+                        odo.theta + heading * correction.theta,
+                    )
+                };
+                let s = by_scans(k, j, n);
+                (
+                    shared(s, s),
+                    shared(by_motion(k, j, n, |t| t.0), by_motion(k, j, n, |t| t.1)),
+                )
+            }
+            _ => (odo, odo),
+        };
+        starts.by_odometry.push(odo);
+        starts.by_scans.push(scans_share);
+        starts.by_motion.push(motion_share);
     }
-    (by_odometry, interpolated)
+    starts
 }
 
 /// Starting points closer than this (metres, radians) are climbed from once.
 const SAME_START: (f64, f64) = (0.02, 0.01);
 
-/// Matches every scan against `grid`'s likelihood field, starting at `poses[i]`; where
-/// `alternatives[i]` is a different start (see [`poses_from_odometry`]), from both, keeping
-/// the better match.
+/// Matches every scan against `grid`'s likelihood field, starting at `poses[i]` and at
+/// each `alternatives[a][i]` that is a different start (see [`refinement_starts`]),
+/// keeping the best match.
 pub fn refine_poses(
     scans: &[Scan],
     poses: &[Pose2],
-    alternatives: &[Pose2],
+    alternatives: &[&[Pose2]],
     grid: &TiledGrid,
     cfg: &MapperConfig,
 ) -> Vec<Pose2> {
@@ -193,37 +261,41 @@ pub fn refine_poses(
 fn refine_on_field(
     scans: &[Scan],
     poses: &[Pose2],
-    alternatives: &[Pose2],
+    alternatives: &[&[Pose2]],
     field: &LikelihoodField,
     cfg: &MapperConfig,
 ) -> Vec<Pose2> {
+    let near = |a: Pose2, b: Pose2, (linear, angular): (f64, f64)| {
+        let d = a.between(b);
+        d.x.abs() < linear && d.y.abs() < linear && d.theta.abs() < angular
+    };
+    let first_step = (cfg.matcher.linear_step_m, cfg.matcher.angular_step_rad);
     scans
         .par_iter()
-        .zip(poses.par_iter().zip(alternatives.par_iter()))
-        .map(|(scan, (&start, &alt))| {
+        .zip(poses.par_iter())
+        .enumerate()
+        .map(|(i, (scan, &start))| {
             let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
-            let m = hill_climb(field, start, &prepared.hits, &cfg.matcher);
-            let d = start.between(alt);
-            if d.translation_norm() < SAME_START.0 && d.theta.abs() < SAME_START.1 {
-                return m.pose;
+            let mut best = hill_climb(field, start, &prepared.hits, &cfg.matcher);
+            let mut tried = vec![start];
+            for alt in alternatives.iter().filter_map(|a| a.get(i).copied()) {
+                let same = |t: &Pose2| {
+                    let d = t.between(alt);
+                    d.translation_norm() < SAME_START.0 && d.theta.abs() < SAME_START.1
+                };
+                // A start within the climb's first step of the best match would begin
+                // where that climb ended. (On Intel this skips two in three of the
+                // odometry's starts; 94 % of those end on the same pose to 5 mm.)
+                if tried.iter().any(same) || near(best.pose, alt, first_step) {
+                    continue;
+                }
+                tried.push(alt);
+                let m = hill_climb(field, alt, &prepared.hits, &cfg.matcher);
+                if m.score > best.score {
+                    best = m;
+                }
             }
-            // The second start lies within the climb's first step of the match found:
-            // a climb from there would begin where this one ended. (On Intel this skips
-            // two climbs in three of the second starts; 94 % of those end on the same
-            // pose to 5 mm.)
-            let e = m.pose.between(alt);
-            if e.x.abs() < cfg.matcher.linear_step_m
-                && e.y.abs() < cfg.matcher.linear_step_m
-                && e.theta.abs() < cfg.matcher.angular_step_rad
-            {
-                return m.pose;
-            }
-            let a = hill_climb(field, alt, &prepared.hits, &cfg.matcher);
-            if a.score > m.score {
-                a.pose
-            } else {
-                m.pose
-            }
+            best.pose
         })
         .collect()
 }
@@ -323,7 +395,8 @@ pub fn map_log_cancellable(
     let best = mapper.into_best().ok_or(SlamError::NoScans)?;
     let processed = best.trajectory.to_vec();
     let odometry = scans.odometry();
-    let (mut by_odometry, mut poses) = poses_from_odometry(&odometry, &processed);
+    let mut starts = refinement_starts(&odometry, &processed, &cfg.motion);
+    let mut poses = starts.by_scans.clone();
     timings.filter_s = t0.elapsed().as_secs_f64();
     let render_cfg = |resolution_m| RenderConfig::of_mapper(cfg, resolution_m);
     // Back end: optimise the processed poses over loop closures; the skipped scans follow
@@ -358,7 +431,8 @@ pub fn map_log_cancellable(
             &settings,
         )?;
         if out.changed {
-            (by_odometry, poses) = poses_from_odometry(&odometry, &out.processed);
+            starts = refinement_starts(&odometry, &out.processed, &cfg.motion);
+            poses = starts.by_scans.clone();
             if cfg.refine.enabled {
                 // The particle's map again, but at the optimised poses: the processed
                 // scans only (the skipped ones are not matched yet and would blur it).
@@ -402,10 +476,11 @@ pub fn map_log_cancellable(
         let mut refined = Vec::with_capacity(n);
         scans.for_each_chunk(&mut |first, chunk: &[Scan]| -> Result<(), SlamError> {
             let run = first..first + chunk.len();
-            // The first pass also tries the odometry-only starts; later passes start from
-            // the refined poses alone.
-            let alternatives = if pass == 0 { &by_odometry } else { &poses };
-            let part = refine_on_field(chunk, &poses[run.clone()], &alternatives[run], &field, cfg);
+            // The first pass also tries the other starts; later passes start from the
+            // refined poses alone.
+            let alternatives = starts.alternatives().map(|a| &a[run.clone()]);
+            let alternatives: &[&[Pose2]] = if pass == 0 { &alternatives } else { &[] };
+            let part = refine_on_field(chunk, &poses[run], alternatives, &field, cfg);
             let t = Instant::now();
             next.insert_all(
                 chunk
@@ -480,4 +555,85 @@ pub fn map_log_cancellable(
         frame_rotation_rad,
         odometry_bias,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Odometry along x: `steps[i]` metres between scan `i` and `i + 1`.
+    fn odometry_along_x(steps: &[f64]) -> Vec<Pose2> {
+        let mut x = 0.0;
+        let mut out = vec![Pose2::new(0.0, 0.0, 0.0)];
+        for s in steps {
+            x += s;
+            out.push(Pose2::new(x, 0.0, 0.0));
+        }
+        out
+    }
+
+    #[test]
+    fn a_correction_is_spread_where_the_odometry_moved_not_where_it_stood() {
+        // The robot backs up 0.4 m over four scans and then stands for four more, while
+        // the odometry logs the backing as forward: the filter puts the next processed
+        // scan 0.8 m behind where the odometry said.
+        let odometry = odometry_along_x(&[0.1, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0, 0.0]);
+        let processed = [
+            (0, Pose2::new(0.0, 0.0, 0.0)),
+            (8, Pose2::new(-0.4, 0.0, 0.0)),
+        ];
+        let starts = refinement_starts(&odometry, &processed, &MotionModelConfig::default());
+        let (by_odometry, interpolated) = (starts.by_odometry, starts.by_motion);
+        let truth = [0.0, -0.1, -0.2, -0.3, -0.4, -0.4, -0.4, -0.4, -0.4];
+        for (k, &x) in truth.iter().enumerate() {
+            assert!(
+                (interpolated[k].x - x).abs() < 1e-9,
+                "scan {k}: {} against {x}",
+                interpolated[k].x
+            );
+            assert!(interpolated[k].y.abs() < 1e-12 && interpolated[k].theta.abs() < 1e-12);
+        }
+        // (By the share of the scans, scan 4 would start at 0.4 - 0.8 / 2 = 0, 0.4 m off.)
+        // The first start follows the odometry.
+        assert!((by_odometry[4].x - 0.4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_heading_correction_follows_the_turn_and_an_odometry_that_stood_spreads_by_scan() {
+        // Turning in place over the last two of four steps; the filter corrects the heading
+        // by 0.2 rad: the position stays, the heading's correction lies on the turn.
+        let odometry = [
+            Pose2::new(0.0, 0.0, 0.0),
+            Pose2::new(0.0, 0.0, 0.0),
+            Pose2::new(0.0, 0.0, 0.0),
+            Pose2::new(0.0, 0.0, 0.5),
+            Pose2::new(0.0, 0.0, 1.0),
+        ];
+        let processed = [
+            (0, Pose2::new(0.0, 0.0, 0.0)),
+            (4, Pose2::new(0.0, 0.0, 1.2)),
+        ];
+        let motion = MotionModelConfig::default();
+        let interpolated = refinement_starts(&odometry, &processed, &motion).by_motion;
+        let heading = [0.0, 0.0, 0.0, 0.6, 1.2];
+        for (k, &t) in heading.iter().enumerate() {
+            assert!(
+                (interpolated[k].theta - t).abs() < 1e-9,
+                "scan {k}: {}",
+                interpolated[k].theta
+            );
+        }
+        // An odometry that logged nothing while the robot moved 0.3 m: by scan.
+        let odometry = vec![Pose2::new(0.0, 0.0, 0.0); 4];
+        let processed = [
+            (0, Pose2::new(0.0, 0.0, 0.0)),
+            (3, Pose2::new(0.3, 0.0, 0.0)),
+        ];
+        let starts = refinement_starts(&odometry, &processed, &motion);
+        assert_eq!(starts.by_motion, starts.by_scans);
+        let interpolated = starts.by_motion;
+        for (k, p) in interpolated.iter().enumerate() {
+            assert!((p.x - 0.1 * k as f64).abs() < 1e-9, "scan {k}: {}", p.x);
+        }
+    }
 }

@@ -11,7 +11,7 @@ use gridslam::filter::{
 };
 use gridslam::log::{read_all, ReaderOptions, Scan};
 use gridslam::render::{render_map, RenderConfig};
-use gridslam::slam::{map_scans, SlamOutput};
+use gridslam::slam::{map_scans, refine_poses, refinement_starts, SlamOutput};
 use gridslam::Pose2;
 use std::path::Path;
 
@@ -260,6 +260,66 @@ fn refinement_does_not_make_the_trajectory_worse() {
         with <= without * 1.05,
         "refined {with} vs unrefined {without}"
     );
+}
+
+/// The robot drives a metre and then turns on the spot before the next processed scan,
+/// while its odometry logs the drive backwards (FR079 backs up so, logged as forward
+/// motion). The filter found both processed poses; the skipped scans between them start
+/// their refinement a metre and more off if the correction is shared out by scan count,
+/// since half the scans are the turn. Shared out by the odometry's motion, it lies on the
+/// drive, where the odometry was wrong.
+#[test]
+fn skipped_scans_of_a_drive_logged_backwards_before_a_turn_start_where_the_odometry_moved() {
+    let b = bundled("office");
+    let truth: Vec<Pose2> = b.truth.iter().map(|&(_, p)| p).collect();
+    let step = |k: usize| truth[k - 1].between(truth[k]);
+    let turn = (1..truth.len())
+        .find(|&k| step(k).translation_norm() < 0.01 && step(k).theta.abs() > 0.01)
+        .unwrap();
+    let n = (turn..truth.len())
+        .find(|&k| step(k).theta.abs() < 0.01)
+        .unwrap()
+        - 1;
+    let j = turn - 12;
+    let driven: f64 = (j + 1..turn).map(|k| step(k).translation_norm()).sum();
+    assert!(
+        driven > 0.8 && n - turn > 8,
+        "drive {driven} m, turn {} scans",
+        n - turn
+    );
+    let mut odometry = truth[..=n].to_vec();
+    for k in j + 1..=n {
+        let d = step(k);
+        odometry[k] = odometry[k - 1].compose(Pose2::new(-d.x, -d.y, d.theta));
+    }
+    let cfg = MapperConfig::default();
+    let starts = refinement_starts(&odometry, &[(j, truth[j]), (n, truth[n])], &cfg.motion);
+    let grid = render_map(
+        &b.scans,
+        &truth,
+        &RenderConfig::of_mapper(&cfg, cfg.resolution_m),
+    )
+    .unwrap();
+    let worst = |alternatives: &[&[Pose2]]| {
+        refine_poses(
+            &b.scans[j..=n],
+            &starts.by_scans[j..=n],
+            alternatives,
+            &grid,
+            &cfg,
+        )
+        .iter()
+        .zip(&truth[j..=n])
+        .map(|(p, t)| p.between(*t).translation_norm())
+        .fold(0.0, f64::max)
+    };
+    let with = worst(&[&starts.by_odometry[j..=n], &starts.by_motion[j..=n]]);
+    let without = worst(&[&starts.by_odometry[j..=n]]);
+    eprintln!(
+        "scans {j}-{n}: worst refined pose {with:.3} m, without the motion's share {without:.3} m"
+    );
+    assert!(with < 0.05, "{with}");
+    assert!(without > 0.3, "{without}");
 }
 
 /// maps/faults: the office drive with odometry that backs up as forward motion, jumps,

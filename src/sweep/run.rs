@@ -14,7 +14,7 @@ use super::SweepError;
 use crate::eval::{ate, evaluate_map, evaluate_relations, rpe, MapQualityOptions};
 use crate::geometry::Pose2;
 use crate::log::Scan;
-use crate::slam::{map_scans, poses_from_odometry};
+use crate::slam::{map_scans, refinement_starts};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -247,7 +247,7 @@ fn run_one_observed(
     let filter_only: Option<Vec<(f64, Pose2)>> = out.backend.as_ref().map(|_| {
         scans
             .iter()
-            .zip(poses_from_odometry(&odometry(scans), &out.processed).1)
+            .zip(refinement_starts(&odometry(scans), &out.processed, &cfg.motion).by_scans)
             .map(|(s, p)| (s.timestamp_s, p))
             .collect()
     });
