@@ -265,7 +265,7 @@ fn refinement_does_not_make_the_trajectory_worse() {
 /// The robot drives a metre and then turns on the spot before the next processed scan,
 /// while its odometry logs the drive backwards (FR079 backs up so, logged as forward
 /// motion). The filter found both processed poses; the skipped scans between them start
-/// their refinement a metre and more off if the correction is shared out by scan count,
+/// their refinement up to a metre off if the correction is shared out by scan count,
 /// since half the scans are the turn. Shared out by the odometry's motion, it lies on the
 /// drive, where the odometry was wrong.
 #[test]
