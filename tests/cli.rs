@@ -437,6 +437,8 @@ fn errors_name_the_file_line_or_flag() {
     for (k, (flag, value, also)) in [
         ("--particles", "0", "--particles"),
         ("--resample-threshold", "1.5", "(0, 1]"),
+        ("--hit-probability", "0.4", "sensor.hit_probability"),
+        ("--refine-passes", "11", "refine.passes"),
         (
             "--relocalisation-lost-fit",
             "0",

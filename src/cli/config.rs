@@ -92,6 +92,30 @@ pub struct FilterFlags {
     /// Sigma of the likelihood field, metres [GMapping: sigma] (default 0.1).
     #[arg(long, value_name = "M")]
     pub field_sigma: Option<f64>,
+    /// The likelihood field ends this many sigmas from an occupied cell (default 3).
+    #[arg(long, value_name = "SIGMAS")]
+    pub field_cutoff: Option<f64>,
+    /// Log-likelihood of a beam whose endpoint lies where the field is zero, and the floor
+    /// of every beam's, in the particles' weights (default -6).
+    #[arg(long, value_name = "LL", allow_negative_numbers = true)]
+    pub unmatched_beam_log_likelihood: Option<f64>,
+    /// Occupancy probability a beam's endpoint gives its cell, in (0.5, 1) (default 0.7).
+    #[arg(long, value_name = "P")]
+    pub hit_probability: Option<f64>,
+    /// Occupancy probability a beam gives the cells it passes, in (0, 0.5) (default 0.4).
+    #[arg(long, value_name = "P")]
+    pub miss_probability: Option<f64>,
+    /// A cell's occupancy probability is clamped at or above this, in (0, 0.5) (default
+    /// 0.05).
+    #[arg(long, value_name = "P")]
+    pub min_probability: Option<f64>,
+    /// ... and at or below this, in (0.5, 1) (default 0.97).
+    #[arg(long, value_name = "P")]
+    pub max_probability: Option<f64>,
+    /// An odometry step longer than this between two scans is a glitch, replaced by no
+    /// motion and counted, metres (default 5).
+    #[arg(long, value_name = "M")]
+    pub max_odometry_step: Option<f64>,
     /// Proposal: `gmapping` (the matcher's mode, GMapping's code) or `gaussian` (the
     /// paper's Gaussian around it, weighted by eta) (default gmapping).
     #[arg(long, value_name = "KIND", value_parser = ["gmapping", "gaussian"])]
@@ -154,6 +178,10 @@ pub struct FilterFlags {
     /// Do not refine every scan's pose against the final map (GMapping's behaviour).
     #[arg(long)]
     pub no_refine: bool,
+    /// Passes of the refinement, each matching every scan against the map the pass before
+    /// rendered, in [0, 10] (default 1).
+    #[arg(long, value_name = "N")]
+    pub refine_passes: Option<u32>,
     /// Do not check every scan against the final map.
     #[arg(long)]
     pub no_check: bool,
@@ -482,6 +510,17 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("matcher.fine_levels", "--fine-levels"),
     ("matcher.fine_power", "--fine-power"),
     ("field.sigma_m", "--field-sigma"),
+    ("field.cutoff_sigmas", "--field-cutoff"),
+    (
+        "matcher.unmatched_beam_log_likelihood",
+        "--unmatched-beam-log-likelihood",
+    ),
+    ("sensor.hit_probability", "--hit-probability"),
+    ("sensor.miss_probability", "--miss-probability"),
+    ("sensor.min_probability", "--min-probability"),
+    ("sensor.max_probability", "--max-probability"),
+    ("max_odometry_step_m", "--max-odometry-step"),
+    ("refine.passes", "--refine-passes"),
     ("gaussian.temperature", "--gaussian-temperature"),
     ("wide.linear_window_m", "--wide-window"),
     ("wide.step_factor", "--wide-step-factor"),
@@ -614,6 +653,17 @@ impl FilterFlags {
         set!(self.fine_levels, cfg.matcher.fine_levels);
         set!(self.fine_power, cfg.matcher.fine_power);
         set!(self.field_sigma, cfg.field.sigma_m);
+        set!(self.field_cutoff, cfg.field.cutoff_sigmas);
+        set!(
+            self.unmatched_beam_log_likelihood,
+            cfg.matcher.unmatched_beam_log_likelihood
+        );
+        set!(self.hit_probability, cfg.sensor.hit_probability);
+        set!(self.miss_probability, cfg.sensor.miss_probability);
+        set!(self.min_probability, cfg.sensor.min_probability);
+        set!(self.max_probability, cfg.sensor.max_probability);
+        set!(self.max_odometry_step, cfg.max_odometry_step_m);
+        set!(self.refine_passes, cfg.refine.passes);
         set!(self.max_extent, cfg.limits.max_extent_m);
         set!(self.max_map_memory, cfg.limits.max_map_memory_mib);
         set!(self.scan_memory, cfg.scan_memory_mib);
