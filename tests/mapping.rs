@@ -419,6 +419,30 @@ fn odometry_faults_along_a_corridor_are_found_by_climbs_from_the_usual_failures(
     }
 }
 
+/// The fault world with reversals only, each ending with the robot standing 2 s where it
+/// backed to before it drives on (FR079 backs up and then stands or turns on the spot).
+/// The filter takes each reversal's correction at the next processed scans; a skipped
+/// scan's refinement that starts from the correction shared out by scan count puts the
+/// standing scans short of where the robot stood. Measured (simulator seed 3): 0.025 m,
+/// and 0.082 m with the start from the share by motion left out.
+#[test]
+fn reversals_that_end_standing_map_once_skipped_scans_share_the_correction_by_motion() {
+    let b = resimulated("faults", |cfg| {
+        cfg.seed = 3;
+        cfg.faults = gridslam::sim::FaultsConfig {
+            reverse: gridslam::sim::FaultRate {
+                per_100m: 20.0,
+                size: [0.6, 1.0],
+            },
+            reverse_pause_s: 2.0,
+            ..Default::default()
+        };
+    });
+    let (ate, q) = map_and_measure(&b, &MapperConfig::default());
+    eprintln!("reversals ending standing: ATE {ate:.4} m, F1 {:.3}", q.f1);
+    assert!(ate < 0.045, "ATE {ate} m");
+}
+
 /// The map check of `cfg` on a bundled log: (ATE, the check's report).
 #[test]
 fn a_lone_look_alike_closure_after_odometry_faults_does_not_bend_the_map() {

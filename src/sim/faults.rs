@@ -3,7 +3,7 @@
 //!
 //! | fault | the robot | the odometry |
 //! |---|---|---|
-//! | `reverse` | backs up `size` m and drives forward again | logs the backing as forward motion (FR079's fault) |
+//! | `reverse` | backs up `size` m, stands `reverse_pause_s` s (default 0) and drives forward again | logs the backing as forward motion (FR079's fault) |
 //! | `jump` | drives on | jumps `size` m sideways or along, once |
 //! | `kick` | drives on | turns `size` degrees at once |
 //! | `slip` | stands still while the wheels spin `size` m | moves on |
@@ -44,6 +44,9 @@ impl Default for FaultRate {
 pub struct FaultsConfig {
     /// Backing up logged as forward motion; size = distance backed, m.
     pub reverse: FaultRate,
+    /// Seconds the robot stands after backing up, before it drives forward again (FR079
+    /// backs up and then stands or turns on the spot). 0: it drives on at once.
+    pub reverse_pause_s: f64,
     /// Odometry jumps; size = jump length, m.
     pub jump: FaultRate,
     /// Heading kicks; size = degrees.
@@ -83,6 +86,14 @@ pub(crate) enum OdometryStep {
 impl FaultsConfig {
     /// Checks every rate and size.
     pub fn validate(&self) -> Result<(), SimError> {
+        require_non_negative("faults.reverse_pause_s", self.reverse_pause_s)?;
+        if self.reverse_pause_s > 3600.0 {
+            return Err(SimError::InvalidConfig {
+                field: "faults.reverse_pause_s",
+                value: self.reverse_pause_s,
+                reason: "must be at most 3600 s",
+            });
+        }
         for (name, f) in self.kinds() {
             let field = |what: &'static str| -> &'static str {
                 // Field names for the error message.
@@ -130,13 +141,16 @@ impl FaultsConfig {
     }
 
     /// The faulty drive: the true poses at scan times (with the manoeuvres the faults add)
-    /// and what the odometry does at each step. `step_m` is the distance driven per scan.
+    /// and what the odometry does at each step. `step_m` is the distance driven per scan,
+    /// `scan_period_s` the time between scans.
     pub(crate) fn inject<R: Rng>(
         &self,
         rng: &mut R,
         truth: &[Pose2],
         step_m: f64,
+        scan_period_s: f64,
     ) -> (Vec<Pose2>, Vec<OdometryStep>, Vec<FaultEvent>) {
+        let pause_scans = (self.reverse_pause_s / scan_period_s).round() as usize;
         let mut poses = Vec::with_capacity(truth.len());
         let mut steps = Vec::with_capacity(truth.len());
         let mut events = Vec::new();
@@ -182,6 +196,11 @@ impl FaultsConfig {
                                 0.0,
                             )));
                             steps.push(OdometryStep::Reversed);
+                        }
+                        let backed = poses[poses.len() - 1];
+                        for _ in 0..pause_scans {
+                            poses.push(backed);
+                            steps.push(OdometryStep::Normal);
                         }
                         for j in 1..=n {
                             poses.push(pose.compose(Pose2::new(
@@ -268,7 +287,7 @@ mod tests {
     fn no_faults_leave_the_drive_as_it_is() {
         let t = straight(100);
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(1);
-        let (poses, steps, events) = FaultsConfig::default().inject(&mut rng, &t, 0.1);
+        let (poses, steps, events) = FaultsConfig::default().inject(&mut rng, &t, 0.1, 0.2);
         assert_eq!(poses, t);
         assert!(steps.iter().all(|s| *s == OdometryStep::Normal));
         assert!(events.is_empty());
@@ -285,7 +304,7 @@ mod tests {
             ..Default::default()
         };
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
-        let (poses, steps, events) = cfg.inject(&mut rng, &t, 0.1);
+        let (poses, steps, events) = cfg.inject(&mut rng, &t, 0.1, 0.2);
         assert!(!events.is_empty());
         let e = events[0];
         assert_eq!(e.kind, "reverse");
@@ -296,6 +315,27 @@ mod tests {
         assert_eq!(poses[e.scan_index + 10], start);
         assert_eq!(poses.len(), steps.len());
         assert!(poses.len() >= 200 + 10 * events.len());
+        // With a pause of 1 s (5 scans) the robot stands where it backed to, on the
+        // odometry's normal (standing) steps, before it drives back.
+        let paused = FaultsConfig {
+            reverse_pause_s: 1.0,
+            ..cfg
+        };
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let (poses, steps, events) = paused.inject(&mut rng, &t, 0.1, 0.2);
+        let e = events[0];
+        let back = poses[e.scan_index + 5];
+        for k in e.scan_index + 6..=e.scan_index + 10 {
+            assert_eq!(poses[k], back, "scan {k}");
+            assert_eq!(steps[k], OdometryStep::Normal);
+        }
+        assert_eq!(poses[e.scan_index + 15], start);
+        assert!(FaultsConfig {
+            reverse_pause_s: -1.0,
+            ..cfg
+        }
+        .validate()
+        .is_err());
     }
 
     #[test]
@@ -313,7 +353,7 @@ mod tests {
             ..Default::default()
         };
         let run = |seed| {
-            cfg.inject(&mut rand_pcg::Pcg64Mcg::seed_from_u64(seed), &t, 0.1)
+            cfg.inject(&mut rand_pcg::Pcg64Mcg::seed_from_u64(seed), &t, 0.1, 0.2)
                 .2
         };
         let events = run(5);

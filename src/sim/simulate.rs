@@ -195,6 +195,7 @@ pub fn simulate(
         &mut fault_rng,
         &route_poses,
         cfg.motion.speed_mps / cfg.motion.scan_rate_hz,
+        1.0 / cfg.motion.scan_rate_hz,
     );
     let geometry = cfg.laser.geometry();
     let mut range_rng = Pcg64Mcg::seed_from_u64(cfg.seed ^ RANGE_STREAM);
