@@ -396,7 +396,8 @@ pub fn map_log_cancellable(
     let processed = best.trajectory.to_vec();
     let odometry = scans.odometry();
     let mut starts = refinement_starts(&odometry, &processed, &cfg.motion);
-    let mut poses = starts.by_scans.clone();
+    // The share by scan count is the first start (and the poses without refinement).
+    let mut poses = std::mem::take(&mut starts.by_scans);
     timings.filter_s = t0.elapsed().as_secs_f64();
     let render_cfg = |resolution_m| RenderConfig::of_mapper(cfg, resolution_m);
     // Back end: optimise the processed poses over loop closures; the skipped scans follow
@@ -432,7 +433,7 @@ pub fn map_log_cancellable(
         )?;
         if out.changed {
             starts = refinement_starts(&odometry, &out.processed, &cfg.motion);
-            poses = starts.by_scans.clone();
+            poses = std::mem::take(&mut starts.by_scans);
             if cfg.refine.enabled {
                 // The particle's map again, but at the optimised poses: the processed
                 // scans only (the skipped ones are not matched yet and would blur it).
