@@ -526,7 +526,7 @@ impl Mapper {
             smoothing: cfg.ogain * n as f64,
             particles: n,
         };
-        let leave_out_revealed = cfg.leave_out_revealed.applies_to(scan.laser_offset);
+        let leave_out_revealed = cfg.leave_out_revealed.applies_to(scan);
         let results: Vec<Result<StepResult, GridError>> = self
             .particles
             .par_iter_mut()

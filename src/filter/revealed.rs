@@ -39,8 +39,9 @@ use serde::{Deserialize, Serialize};
 pub enum LeaveOutRevealed {
     /// Never: every climb uses every endpoint.
     Off,
-    /// For a laser that looks backwards on the robot (its offset turned more than 90°),
-    /// while the robot drives forwards. Logs of lasers that look ahead are mapped as
+    /// For a laser that looks backwards on the robot (its mount's heading plus the middle
+    /// of its beams' span more than 90° from the robot's heading), while the robot drives
+    /// forwards. Logs of lasers that look ahead are mapped as
     /// without the rule.
     RearLaser,
     /// Whenever the laser is carried back from where it looks, a forward laser on a robot
@@ -49,14 +50,39 @@ pub enum LeaveOutRevealed {
 }
 
 impl LeaveOutRevealed {
-    /// Whether the rule applies to a laser mounted at `laser_offset`.
-    pub fn applies_to(self, laser_offset: Pose2) -> bool {
+    /// Whether the rule applies to the laser that took `scan`.
+    pub fn applies_to(self, scan: &Scan) -> bool {
         match self {
             LeaveOutRevealed::Off => false,
-            LeaveOutRevealed::RearLaser => laser_offset.theta.cos() < 0.0,
+            LeaveOutRevealed::RearLaser => looking_direction(scan).cos() < 0.0,
             LeaveOutRevealed::Always => true,
         }
     }
+}
+
+/// The beams' span in the laser frame, `(lo, hi)` with `lo <= hi` (radians, as the log
+/// gives them: a span may start anywhere, not only within ±180°).
+fn beam_span(scan: &Scan) -> (f64, f64) {
+    let g = &scan.geometry;
+    let first = g.start_angle_rad;
+    let end = g.beam_angle(scan.ranges.len().saturating_sub(1));
+    (first.min(end), first.max(end))
+}
+
+/// Where the laser looks in the robot frame: its mount's heading plus the middle of its
+/// beams' span. A laser mounted facing forwards whose beams run from 90° to 270° looks
+/// backwards as much as one mounted turned by 180° with beams from −90° to 90°.
+fn looking_direction(scan: &Scan) -> f64 {
+    let (lo, hi) = beam_span(scan);
+    scan.laser_offset.theta + 0.5 * (lo + hi)
+}
+
+/// Whether `bearing` (radians, any turn) lies in the span `lo..=hi`, taken round the
+/// circle from `lo`.
+fn within_span(bearing: f64, (lo, hi): (f64, f64)) -> bool {
+    const EPS: f64 = 1e-9;
+    let from_lo = (bearing - lo).rem_euclid(std::f64::consts::TAU);
+    from_lo <= hi - lo + EPS || from_lo >= std::f64::consts::TAU - EPS
 }
 
 /// The endpoints `hits` (robot frame) of `scan`, taken at `pose`, that its laser at the
@@ -72,16 +98,17 @@ pub fn seen_from_last_position(
     min_back_m: f64,
 ) -> Option<Vec<[f32; 2]>> {
     let (geometry, offset, beams) = (&scan.geometry, scan.laser_offset, scan.ranges.len());
-    let d = last.between(pose);
-    // The laser's looking direction now, in the frame of the last processed pose.
-    let (s, c) = (d.theta + offset.theta).sin_cos();
-    if d.x * c + d.y * s > -min_back_m || beams == 0 {
+    if beams == 0 {
         return None;
     }
-    let first = geometry.start_angle_rad;
-    let end = geometry.beam_angle(beams - 1);
-    let (lo, hi) = (first.min(end), first.max(end));
-    if hi - lo + geometry.angle_increment_rad.abs() >= std::f64::consts::TAU - 1e-9 {
+    let d = last.between(pose);
+    // The laser's looking direction now, in the frame of the last processed pose.
+    let (s, c) = (d.theta + looking_direction(scan)).sin_cos();
+    if d.x * c + d.y * s > -min_back_m {
+        return None;
+    }
+    let span = beam_span(scan);
+    if span.1 - span.0 + geometry.angle_increment_rad.abs() >= std::f64::consts::TAU - 1e-9 {
         return None;
     }
     // From the robot frame at `pose` into the frame of that laser at the last position.
@@ -92,8 +119,7 @@ pub fn seen_from_last_position(
             .copied()
             .filter(|&[x, y]| {
                 let q = to_there.transform_point(Point2::new(x as f64, y as f64));
-                let bearing = q.y.atan2(q.x);
-                bearing >= lo - 1e-9 && bearing <= hi + 1e-9
+                within_span(q.y.atan2(q.x), span)
             })
             .collect(),
     )
@@ -146,6 +172,46 @@ mod tests {
                 assert!((h[0] as f64) > -1.0, "{h:?}");
             }
         }
+    }
+
+    #[test]
+    fn a_laser_looking_back_by_its_beam_angles_is_a_rear_laser_too() {
+        // Mounted facing forwards, its beams from 90° to 270°: it looks backwards as the
+        // laser turned by 180° does, and its span lies past +180° in its own frame.
+        let scan = Scan {
+            geometry: LaserGeometry {
+                start_angle_rad: PI / 2.0,
+                angle_increment_rad: PI / 180.0,
+                max_range_m: 30.0,
+            },
+            ..half_turn(Pose2::IDENTITY)
+        };
+        assert!(LeaveOutRevealed::RearLaser.applies_to(&scan));
+        assert!(!LeaveOutRevealed::RearLaser.applies_to(&half_turn(Pose2::IDENTITY)));
+        assert!(LeaveOutRevealed::RearLaser.applies_to(&half_turn(Pose2::new(0.0, 0.0, PI))));
+        let hits = ring(PI);
+        let last = Pose2::new(0.0, 0.0, 0.0);
+        let pose = Pose2::new(1.0, 0.0, 0.0);
+        let kept = seen_from_last_position(&hits, &scan, last, pose, 0.5).unwrap();
+        // As for the laser turned on its mount: those within 60° of straight back.
+        assert!((11..=13).contains(&kept.len()), "{}", kept.len());
+        assert!(kept.iter().all(|[x, _]| (*x as f64) < -1.0 + 1e-6));
+        // And backing up with it, nothing is revealed beside it.
+        let backed = Pose2::new(-1.0, 0.0, 0.0);
+        assert!(seen_from_last_position(&hits, &scan, last, backed, 0.5).is_none());
+    }
+
+    #[test]
+    fn a_bearing_lies_in_a_span_taken_round_the_circle() {
+        let span = (PI / 2.0, 1.5 * PI);
+        assert!(within_span(PI, span));
+        assert!(within_span(-0.9 * PI, span)); // 198°, as atan2 gives it
+        assert!(within_span(PI / 2.0, span));
+        assert!(!within_span(0.0, span));
+        assert!(!within_span(-0.4 * PI, span)); // 288°
+        let front = (-PI / 2.0, PI / 2.0);
+        assert!(within_span(0.0, front) && within_span(-PI / 2.0, front));
+        assert!(!within_span(PI, front) && !within_span(-0.6 * PI, front));
     }
 
     #[test]
