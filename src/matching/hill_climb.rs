@@ -211,6 +211,7 @@ impl Objective {
         power: 1,
     };
 
+    #[inline(always)]
     fn score(self, field: &LikelihoodField, pose: Pose2, hits: &[[f32; 2]]) -> f64 {
         let t = CellTransform::new(field, pose);
         let points = hits.iter().map(|&p| t.apply(p));
@@ -221,6 +222,7 @@ impl Objective {
         }
     }
 
+    #[inline(always)]
     fn sum(self, field: &LikelihoodField, points: impl Iterator<Item = (f32, f32)>) -> f64 {
         (match self.power {
             1 => field.sum_samples(points),
@@ -256,6 +258,35 @@ pub fn scan_log_likelihood(
 /// Hill climbing from `start`: try the six moves ±x, ±y (world frame) and ±θ, take the best
 /// improving one, halve both steps when none improves, stop after `iterations` halvings.
 pub fn hill_climb(
+    field: &LikelihoodField,
+    start: Pose2,
+    hits: &[[f32; 2]],
+    cfg: &MatcherConfig,
+) -> MatchResult {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the processor has the features `climb_avx2` is compiled for.
+        return unsafe { climb_avx2(field, start, hits, cfg) };
+    }
+    climb(field, start, hits, cfg)
+}
+
+/// [`climb`] compiled for processors with AVX2 (x86-64 since 2013): the same operations
+/// on wider registers, so the same result to the bit (Rust never fuses a multiply and an
+/// add unless told to, FMA or not).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn climb_avx2(
+    field: &LikelihoodField,
+    start: Pose2,
+    hits: &[[f32; 2]],
+    cfg: &MatcherConfig,
+) -> MatchResult {
+    climb(field, start, hits, cfg)
+}
+
+#[inline(always)]
+fn climb(
     field: &LikelihoodField,
     start: Pose2,
     hits: &[[f32; 2]],
@@ -424,6 +455,33 @@ pub(crate) mod tests {
                 "from {start:?} the matcher ended at {:?}",
                 m.pose
             );
+        }
+    }
+
+    #[test]
+    fn the_climb_for_wider_registers_ends_where_the_plain_one_does_to_the_bit() {
+        // `hill_climb` takes the AVX2 build where the processor has it; the plain build
+        // is what every other processor runs. Both must give the same match, score and
+        // evaluation count, on the plain, strided and narrowed objectives alike.
+        let (g, hits) = room();
+        let field = LikelihoodField::from_grid(&g, &FieldConfig::default());
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+        for (stride, power) in [(1, 4), (4, 4), (1, 1), (2, 2)] {
+            let cfg = MatcherConfig {
+                coarse_beam_stride: stride,
+                fine_power: power,
+                ..MatcherConfig::default()
+            };
+            for _ in 0..20 {
+                let start = random_start(&mut rng);
+                let dispatched = hill_climb(&field, start, &hits, &cfg);
+                let plain = climb(&field, start, &hits, &cfg);
+                assert_eq!(
+                    dispatched, plain,
+                    "from {start:?}, stride {stride}, power {power}"
+                );
+                assert_eq!(dispatched.score.to_bits(), plain.score.to_bits());
+            }
         }
     }
 
