@@ -285,6 +285,7 @@ fn climb_avx2(
     climb(field, start, hits, cfg)
 }
 
+/// The climb [`hill_climb`] describes, inlined into each build of it.
 #[inline(always)]
 fn climb(
     field: &LikelihoodField,
