@@ -99,12 +99,13 @@ impl FieldTile {
     /// The stored values at `o` and its `+x`, `+y` and `+x+y` neighbours, in this tile.
     #[inline(always)]
     fn corners(&self, o: usize) -> [f32; 4] {
-        let v = &self.0;
+        // One bounds check for the window instead of one per value.
+        let v = &self.0[o..o + TILE_SIZE + 2];
         [
-            v[o] as f32,
-            v[o + 1] as f32,
-            v[o + TILE_SIZE] as f32,
-            v[o + TILE_SIZE + 1] as f32,
+            v[0] as f32,
+            v[1] as f32,
+            v[TILE_SIZE] as f32,
+            v[TILE_SIZE + 1] as f32,
         ]
     }
 }
@@ -132,8 +133,9 @@ impl<'a> TileCache<'a> {
     /// tile exists); the tile is looked up only when it is not the last one.
     #[inline(always)]
     fn corners(&mut self, field: &'a LikelihoodField, c: CellIndex) -> [f32; 4] {
-        let o = c.offset_in_tile();
-        if (o % TILE_SIZE) < TILE_SIZE - 1 && o < TILE_CELLS - TILE_SIZE {
+        let last = TILE_SIZE as i32 - 1;
+        let (x, y) = (c.x & last, c.y & last);
+        if x < last && y < last {
             // All four cells lie in one tile.
             let ti = c.tile();
             if ti != self.index {
@@ -142,7 +144,7 @@ impl<'a> TileCache<'a> {
             }
             match self.tile {
                 None => [0.0; 4],
-                Some(t) => t.corners(o),
+                Some(t) => t.corners(y as usize * TILE_SIZE + x as usize),
             }
         } else {
             field.corners_across_tiles(c)
@@ -607,6 +609,60 @@ mod tests {
             f.sum_mapped_samples(points.iter().copied(), |v| v.powi(4)),
             mapped
         );
+    }
+
+    #[test]
+    fn a_sample_interpolates_the_four_cells_around_it_inside_a_tile_and_across_its_borders() {
+        let mut g = grid();
+        let mut scratch = InsertScratch::default();
+        // A wall along y = 3.175 m (cells 63 and 64 are on either side of the tile border
+        // at 3.2 m) and one along x = 3.175 m, so that every kind of corner has values.
+        let beams: Vec<WorldBeam> = (0..300)
+            .flat_map(|i| {
+                let t = -1.0 + 0.02 * i as f64;
+                [
+                    WorldBeam {
+                        end: Point2::new(t, 3.175),
+                        hit: true,
+                    },
+                    WorldBeam {
+                        end: Point2::new(3.175, t),
+                        hit: true,
+                    },
+                ]
+            })
+            .collect();
+        g.insert_scan(Point2::new(1.0, 1.0), &beams, &mut scratch)
+            .unwrap();
+        let f = LikelihoodField::from_grid(&g, &FieldConfig::default());
+        let reference = |x: f32, y: f32| {
+            let (fx, fy) = ((x - 0.5).floor(), (y - 0.5).floor());
+            let (ax, ay) = (x - 0.5 - fx, y - 0.5 - fy);
+            let (cx, cy) = (fx as i32, fy as i32);
+            let v = |dx, dy| f.value(CellIndex::new(cx + dx, cy + dy));
+            let bottom = v(0, 0) + (v(1, 0) - v(0, 0)) * ax;
+            let top = v(0, 1) + (v(1, 1) - v(0, 1)) * ax;
+            bottom + (top - bottom) * ay
+        };
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(11);
+        let mut checked = 0;
+        for _ in 0..4000 {
+            // Cell units around the tile corner at (64, 64), half of them within a cell of
+            // a border.
+            let (x, y): (f32, f32) = (rng.gen_range(40.0..90.0), rng.gen_range(40.0..90.0));
+            let (x, y) = if rng.gen_bool(0.5) {
+                (64.0 + (x - 64.0) * 0.04, 64.0 + (y - 64.0) * 0.04)
+            } else {
+                (x, y)
+            };
+            let (got, want) = (f.sample(x, y), reference(x, y));
+            assert!(
+                (got - want).abs() < 1e-5,
+                "({x}, {y}): {got} against {want}"
+            );
+            checked += usize::from(want > 0.01);
+        }
+        assert!(checked > 1000, "{checked} samples near the walls");
     }
 
     #[test]
