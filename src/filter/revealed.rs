@@ -54,7 +54,9 @@ impl LeaveOutRevealed {
     pub fn applies_to(self, scan: &Scan) -> bool {
         match self {
             LeaveOutRevealed::Off => false,
-            LeaveOutRevealed::RearLaser => looking_direction(scan).cos() < 0.0,
+            LeaveOutRevealed::RearLaser => {
+                looking_direction(scan.laser_offset, beam_span(scan)).cos() < 0.0
+            }
             LeaveOutRevealed::Always => true,
         }
     }
@@ -69,12 +71,12 @@ fn beam_span(scan: &Scan) -> (f64, f64) {
     (first.min(end), first.max(end))
 }
 
-/// Where the laser looks in the robot frame: its mount's heading plus the middle of its
-/// beams' span. A laser mounted facing forwards whose beams run from 90° to 270° looks
-/// backwards as much as one mounted turned by 180° with beams from −90° to 90°.
-fn looking_direction(scan: &Scan) -> f64 {
-    let (lo, hi) = beam_span(scan);
-    scan.laser_offset.theta + 0.5 * (lo + hi)
+/// Where a laser mounted at `offset` with beams over `(lo, hi)` ([`beam_span`]) looks in the
+/// robot frame: the mount's heading plus the middle of the span. A laser mounted facing
+/// forwards whose beams run from 90° to 270° looks backwards as much as one mounted turned
+/// by 180° with beams from −90° to 90°.
+fn looking_direction(offset: Pose2, (lo, hi): (f64, f64)) -> f64 {
+    offset.theta + 0.5 * (lo + hi)
 }
 
 /// Whether `bearing` (radians, any turn) lies in the span `lo..=hi`, taken round the
@@ -101,13 +103,13 @@ pub fn seen_from_last_position(
     if beams == 0 {
         return None;
     }
+    let span = beam_span(scan);
     let d = last.between(pose);
     // The laser's looking direction now, in the frame of the last processed pose.
-    let (s, c) = (d.theta + looking_direction(scan)).sin_cos();
+    let (s, c) = (d.theta + looking_direction(offset, span)).sin_cos();
     if d.x * c + d.y * s > -min_back_m {
         return None;
     }
-    let span = beam_span(scan);
     if span.1 - span.0 + geometry.angle_increment_rad.abs() >= std::f64::consts::TAU - 1e-9 {
         return None;
     }
