@@ -15,6 +15,9 @@ pub struct RenderConfig {
     pub resolution_m: f64,
     /// Returns beyond this are cut to it and only clear, metres.
     pub max_usable_range_m: f64,
+    /// Returns are inserted this many cells apart round the arc at least (see
+    /// [`PreparedScan::thinned`]); 0 inserts every one.
+    pub insert_beam_spacing_cells: f64,
     /// Occupancy update.
     pub sensor: LogOddsConfig,
     /// Map size limits.
@@ -27,6 +30,7 @@ impl RenderConfig {
         RenderConfig {
             resolution_m,
             max_usable_range_m: cfg.max_usable_range_m,
+            insert_beam_spacing_cells: cfg.insert_beam_spacing_cells,
             sensor: cfg.sensor,
             limits: cfg.limits,
         }
@@ -102,6 +106,8 @@ pub struct MapRenderer {
     grid: TiledGrid,
     plans: Vec<InsertScratch>,
     max_usable_range_m: f64,
+    /// [`RenderConfig::insert_beam_spacing_cells`] in metres.
+    insert_spacing_m: f64,
 }
 
 impl MapRenderer {
@@ -113,6 +119,7 @@ impl MapRenderer {
             grid: TiledGrid::new(geometry, &cfg.sensor, cfg.limits),
             plans: Vec::new(),
             max_usable_range_m: cfg.max_usable_range_m,
+            insert_spacing_m: cfg.insert_beam_spacing_cells * cfg.resolution_m,
         })
     }
 
@@ -123,7 +130,7 @@ impl MapRenderer {
         &mut self,
         scans: impl Iterator<Item = (usize, &'a Scan, Pose2)>,
     ) -> Result<(), RenderError> {
-        let range_m = self.max_usable_range_m;
+        let (range_m, spacing_m) = (self.max_usable_range_m, self.insert_spacing_m);
         let mut batch: Vec<(usize, &Scan, Pose2)> = Vec::with_capacity(BATCH);
         let mut scans = scans.peekable();
         while scans.peek().is_some() {
@@ -136,7 +143,7 @@ impl MapRenderer {
                 .par_iter()
                 .zip(plans.par_iter_mut())
                 .map_init(Vec::new, |beams, (&(_, scan, pose), plan)| {
-                    let prepared = PreparedScan::new(scan, range_m, 0);
+                    let prepared = PreparedScan::thinned(scan, range_m, 0, spacing_m);
                     let origin = prepared.world_beams(pose, beams);
                     grid_ref.plan_scan(origin, beams, plan)
                 })
@@ -202,6 +209,7 @@ mod tests {
         let cfg = RenderConfig {
             resolution_m: 0.05,
             max_usable_range_m: 20.0,
+            insert_beam_spacing_cells: 0.0,
             sensor: LogOddsConfig::default(),
             limits: MapLimits::default(),
         };
@@ -242,6 +250,7 @@ mod tests {
         let cfg = RenderConfig {
             resolution_m: 0.05,
             max_usable_range_m: 20.0,
+            insert_beam_spacing_cells: 0.0,
             sensor: LogOddsConfig::default(),
             limits: MapLimits {
                 max_extent_m: 35.0,

@@ -65,6 +65,7 @@ fn render_at_true_poses(b: &Bundled) -> MapQualityReport {
         &RenderConfig {
             resolution_m: 0.05,
             max_usable_range_m: cfg.max_usable_range_m,
+            insert_beam_spacing_cells: cfg.insert_beam_spacing_cells,
             sensor: cfg.sensor,
             limits: cfg.limits,
         },
@@ -207,6 +208,7 @@ fn every_particles_map_is_exactly_what_its_own_trajectory_implies() {
     let render_cfg = RenderConfig {
         resolution_m: cfg.resolution_m,
         max_usable_range_m: cfg.max_usable_range_m,
+        insert_beam_spacing_cells: cfg.insert_beam_spacing_cells,
         sensor: cfg.sensor,
         limits: cfg.limits,
     };

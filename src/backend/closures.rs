@@ -91,6 +91,8 @@ pub struct ClosureMatch {
 pub struct SensorSettings {
     /// Returns beyond this are cut and only clear, metres.
     pub max_usable_range_m: f64,
+    /// Returns inserted into the submaps this many cells apart round the arc at least.
+    pub insert_beam_spacing_cells: f64,
     /// Occupancy update of the submaps.
     pub sensor: LogOddsConfig,
     /// Map size limits of the submaps.
@@ -107,6 +109,7 @@ impl SensorSettings {
     pub fn of_mapper(cfg: &crate::filter::MapperConfig) -> Self {
         SensorSettings {
             max_usable_range_m: cfg.max_usable_range_m,
+            insert_beam_spacing_cells: cfg.insert_beam_spacing_cells,
             sensor: cfg.sensor,
             limits: cfg.limits,
             matcher: cfg.matcher,

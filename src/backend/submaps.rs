@@ -86,6 +86,7 @@ pub fn render_submap_field(
     let render_cfg = RenderConfig {
         resolution_m: cfg.resolution_m,
         max_usable_range_m: settings.max_usable_range_m,
+        insert_beam_spacing_cells: settings.insert_beam_spacing_cells,
         sensor: settings.sensor,
         limits: settings.limits,
     };

@@ -44,6 +44,11 @@ pub struct FilterFlags {
     /// Returns beyond this are cut and only clear, metres [GMapping: maxUrange] (default 80).
     #[arg(long, value_name = "M")]
     pub max_usable_range: Option<f64>,
+    /// Insert a return into the maps only where it lies at least this many cells round the
+    /// arc from the last one inserted; the matcher still uses every return. For lasers with
+    /// many beams per degree; 1 is the measured setting (default 0: every return).
+    #[arg(long, value_name = "CELLS")]
+    pub insert_beam_spacing: Option<f64>,
     /// Odometry noise: translation per translation [GMapping: srr] (default 0.1).
     #[arg(long)]
     pub srr: Option<f64>,
@@ -489,6 +494,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("particles", "--particles"),
     ("resolution_m", "--resolution"),
     ("max_usable_range_m", "--max-usable-range"),
+    ("insert_beam_spacing_cells", "--insert-beam-spacing"),
     ("linear_update_m", "--linear-update"),
     ("angular_update_rad", "--angular-update"),
     ("resample_threshold", "--resample-threshold"),
@@ -638,6 +644,7 @@ impl FilterFlags {
             cfg.align_to_walls = false;
         }
         set!(self.max_usable_range, cfg.max_usable_range_m);
+        set!(self.insert_beam_spacing, cfg.insert_beam_spacing_cells);
         set!(self.srr, cfg.motion.srr);
         set!(self.srt, cfg.motion.srt);
         set!(self.str_, cfg.motion.str_);

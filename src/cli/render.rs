@@ -26,6 +26,10 @@ pub struct RenderArgs {
     /// Returns beyond this are cut and only clear, metres.
     #[arg(long, default_value_t = 80.0, value_name = "M")]
     pub max_usable_range: f64,
+    /// Insert returns only this many cells apart round the arc at least, as `map
+    /// --insert-beam-spacing` does (0: every return).
+    #[arg(long, default_value_t = 0.0, value_name = "CELLS")]
+    pub insert_beam_spacing: f64,
     /// Overwrite gridslam's files in an existing output directory.
     #[arg(long)]
     pub force: bool,
@@ -55,10 +59,16 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         args.log.display(),
         args.poses.display()
     );
+    anyhow::ensure!(
+        args.insert_beam_spacing.is_finite() && (0.0..=100.0).contains(&args.insert_beam_spacing),
+        "--insert-beam-spacing is {}, must lie in [0, 100] cells",
+        args.insert_beam_spacing
+    );
     let base = MapperConfig::default();
     let cfg = RenderConfig {
         resolution_m: args.resolution,
         max_usable_range_m: args.max_usable_range,
+        insert_beam_spacing_cells: args.insert_beam_spacing,
         sensor: base.sensor,
         limits: base.limits,
     };

@@ -23,6 +23,12 @@ pub struct MapperConfig {
     /// Returns beyond this are cut to it and only clear free space, metres
     /// (GMapping `maxUrange`).
     pub max_usable_range_m: f64,
+    /// Returns are inserted into the maps only where they lie at least this many cells
+    /// apart round the arc from the last one inserted (see
+    /// [`PreparedScan::thinned`](crate::matching::PreparedScan::thinned)); the matcher
+    /// still uses every return. 0 (the default) inserts every beam; 1 is the measured
+    /// setting for lasers with many beams per degree.
+    pub insert_beam_spacing_cells: f64,
     /// A scan is processed after the robot travelled this far since the last processed
     /// scan, metres (GMapping `linearUpdate`).
     pub linear_update_m: f64,
@@ -114,6 +120,7 @@ impl Default for MapperConfig {
             seed: 0,
             resolution_m: 0.05,
             max_usable_range_m: 80.0,
+            insert_beam_spacing_cells: 0.0,
             linear_update_m: 1.0,
             angular_update_rad: 0.5,
             resample_threshold: 0.5,
@@ -144,6 +151,11 @@ impl Default for MapperConfig {
 pub struct ConfigError(pub String);
 
 impl MapperConfig {
+    /// [`MapperConfig::insert_beam_spacing_cells`] in metres.
+    pub fn insert_spacing_m(&self) -> f64 {
+        self.insert_beam_spacing_cells * self.resolution_m
+    }
+
     /// [`MapperConfig::scan_memory_mib`] in bytes.
     pub fn scan_memory_bytes(&self) -> u64 {
         (self.scan_memory_mib * 1024.0 * 1024.0) as u64
@@ -167,6 +179,14 @@ impl MapperConfig {
         };
         pos("resolution_m", self.resolution_m, 10.0)?;
         pos("max_usable_range_m", self.max_usable_range_m, 1000.0)?;
+        if !(self.insert_beam_spacing_cells.is_finite()
+            && (0.0..=100.0).contains(&self.insert_beam_spacing_cells))
+        {
+            return Err(ConfigError(format!(
+                "insert_beam_spacing_cells is {}, must lie in [0, 100]",
+                self.insert_beam_spacing_cells
+            )));
+        }
         pos("linear_update_m", self.linear_update_m, 1000.0)?;
         pos("angular_update_rad", self.angular_update_rad, 100.0)?;
         pos("resample_threshold", self.resample_threshold, 1.0)?;

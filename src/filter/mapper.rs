@@ -409,10 +409,11 @@ impl Mapper {
             .ok_or_else(|| ConfigError(format!("resolution_m is {}", self.cfg.resolution_m)))?;
         let mut grid = TiledGrid::new(geometry, &self.cfg.sensor, self.cfg.limits);
         let mut field = LikelihoodField::new(geometry, &self.cfg.field);
-        let prepared = PreparedScan::new(
+        let prepared = PreparedScan::thinned(
             scan,
             self.cfg.max_usable_range_m,
             self.cfg.matcher.beam_skip,
+            self.cfg.insert_spacing_m(),
         );
         let mut beams = Vec::new();
         if self.cfg.align_to_walls {
@@ -474,7 +475,12 @@ impl Mapper {
     ) -> Result<StepStats, MapperError> {
         let t0 = Instant::now();
         let cfg = &self.cfg;
-        let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, cfg.matcher.beam_skip);
+        let prepared = PreparedScan::thinned(
+            scan,
+            cfg.max_usable_range_m,
+            cfg.matcher.beam_skip,
+            cfg.insert_spacing_m(),
+        );
         // Wide search: when the odometry put the best particle where its scan fits poorly,
         // search metres around the prediction and move a share of the particles there.
         // It tests the odometry, so it starts from the best particle's noise-free
