@@ -224,6 +224,48 @@ fn a_log_read_again_from_the_file_maps_as_the_one_held_in_memory() {
 }
 
 #[test]
+fn insert_beam_spacing_thins_the_maps_and_zero_or_absent_leaves_them_as_they_were() {
+    let tmp = tempfile::tempdir().unwrap();
+    let log = short_office_log(tmp.path(), 1600);
+    let run = |name: &str, args: &[&str]| {
+        let out = tmp.path().join(name);
+        let mut all = vec!["-q", "-p", "4", "--no-check"];
+        all.extend_from_slice(args);
+        map_into(&out, &all, &log);
+        out
+    };
+    let default = run("default", &[]);
+    let zero = run("zero", &["--insert-beam-spacing", "0"]);
+    assert_same_files(&default, &zero, &["trajectory.tum", "map.pgm"], "spacing 0");
+    let thinned = run("thinned", &["--insert-beam-spacing", "1"]);
+    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert_ne!(
+        read(&default, "map.pgm"),
+        read(&thinned, "map.pgm"),
+        "one cell of spacing leaves the office's close returns out of the map"
+    );
+    // The config key is the flag.
+    let cfg = tmp.path().join("thin.toml");
+    std::fs::write(&cfg, "insert_beam_spacing_cells = 1.0\n").unwrap();
+    let keyed = run("keyed", &["--config", cfg.to_str().unwrap()]);
+    assert_same_files(
+        &thinned,
+        &keyed,
+        &["trajectory.tum", "map.pgm"],
+        "config key",
+    );
+    // A spacing out of range is refused, naming the flag.
+    gridslam()
+        .args(["map", "-q", "-o"])
+        .arg(tmp.path().join("bad"))
+        .arg("--insert-beam-spacing=-1")
+        .arg(&log)
+        .assert()
+        .failure()
+        .stderr(predicates::str::contains("--insert-beam-spacing"));
+}
+
+#[test]
 fn an_existing_output_directory_needs_force() {
     let tmp = tempfile::tempdir().unwrap();
     let log = short_office_log(tmp.path(), 200);
