@@ -266,6 +266,41 @@ fn insert_beam_spacing_thins_the_maps_and_zero_or_absent_leaves_them_as_they_wer
 }
 
 #[test]
+fn a_dense_laser_is_warned_about_unless_its_beams_are_thinned() {
+    let tmp = tempfile::tempdir().unwrap();
+    // 1,081 beams over 180° (0.17° apart), the robot driving 0.2 m a scan before a
+    // toothed wall 2.5–3 m away.
+    let dense = tmp.path().join("dense.clf");
+    let mut text = String::new();
+    for k in 0..12 {
+        let x = 0.2 * k as f64;
+        let ranges: Vec<String> = (0..1081)
+            .map(|i| format!("{:.2}", 2.5 + 0.01 * (i % 50) as f64))
+            .collect();
+        let ranges = ranges.join(" ");
+        let t = 1.0 + k as f64;
+        text.push_str(&format!(
+            "FLASER 1081 {ranges} {x} 0 0 {x} 0 0 {t} host {t}\n"
+        ));
+    }
+    std::fs::write(&dense, text).unwrap();
+    let warned = |args: &[&str], log: &Path| {
+        let out = gridslam()
+            .args(["map", "-q", "-p", "2", "--no-check", "--force", "-o"])
+            .arg(tmp.path().join("out"))
+            .args(args)
+            .arg(log)
+            .assert()
+            .success();
+        String::from_utf8_lossy(&out.get_output().stderr).contains("--insert-beam-spacing 1")
+    };
+    assert!(warned(&[], &dense), "0.17° apart, every beam inserted");
+    assert!(!warned(&["--insert-beam-spacing", "1"], &dense), "thinned");
+    let office = short_office_log(tmp.path(), 400);
+    assert!(!warned(&[], &office), "the office's 1° laser");
+}
+
+#[test]
 fn an_existing_output_directory_needs_force() {
     let tmp = tempfile::tempdir().unwrap();
     let log = short_office_log(tmp.path(), 200);

@@ -106,6 +106,27 @@ struct RunStats<'a> {
     check: Option<&'a CheckReport>,
 }
 
+/// Beams closer than this (0.3°) make a biased map when every one is inserted: measured
+/// at 0.17° (the 1 km loop 0.12 m off, 0.013 m with `--insert-beam-spacing 1`); at 0.33°
+/// and 0.5° the measurements did not tell (README, "Known limitation: lasers with many
+/// beams per degree").
+const DENSE_LASER_INCREMENT_RAD: f64 = 0.3 * std::f64::consts::PI / 180.0;
+
+/// The advice to thin the inserted beams, for a log whose laser is that dense and a run
+/// that inserts every beam.
+fn dense_laser_warning(stats: &LogStats, cfg: &MapperConfig) -> Option<String> {
+    let increment = stats.finest_beam_increment_rad?;
+    (increment < DENSE_LASER_INCREMENT_RAD && cfg.insert_beam_spacing_cells == 0.0).then(|| {
+        format!(
+            "warning: the laser's beams are {:.2} deg apart ({:.1} per degree); inserting \
+             every one biases the map (README, 'Known limitation: lasers with many beams \
+             per degree'): consider --insert-beam-spacing 1",
+            increment.to_degrees(),
+            1.0 / increment.to_degrees()
+        )
+    })
+}
+
 /// The warning when the scans overrode the odometry beyond the motion model's 3 sigma:
 /// how often, and the largest correction.
 fn override_warning(steps: &[StepStats]) -> Option<String> {
@@ -183,6 +204,9 @@ pub fn run(args: &MapArgs) -> Result<()> {
              the file (--scan-memory)",
             cfg.scan_memory_mib
         );
+    }
+    if let Some(w) = dense_laser_warning(&log.stats, &cfg) {
+        eprintln!("{w}");
     }
     let read_s = t_start.elapsed().as_secs_f64();
     let bar = progress_bar(log.scans.len() as u64, "scans", args.quiet);

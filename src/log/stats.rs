@@ -108,6 +108,8 @@ pub struct LogStats {
     pub first_scan_time_s: Option<f64>,
     /// ipc timestamp of the last scan, s.
     pub last_scan_time_s: Option<f64>,
+    /// The smallest angle between neighbouring beams of any scan, radians.
+    pub finest_beam_increment_rad: Option<f64>,
     /// What a bag read found (`None` for CARMEN logs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bag: Option<super::ros::BagStats>,
@@ -143,6 +145,13 @@ impl LogStats {
             self.first_scan_time_s = Some(t);
         }
         self.last_scan_time_s = Some(t);
+        let increment = scan.geometry.angle_increment_rad.abs();
+        if scan.ranges.len() > 1 && increment.is_finite() && increment > 0.0 {
+            self.finest_beam_increment_rad = Some(
+                self.finest_beam_increment_rad
+                    .map_or(increment, |f| f.min(increment)),
+            );
+        }
         if let Some(p) = prev {
             if t < p.time_s {
                 self.timestamps_backwards += 1;
