@@ -15,6 +15,8 @@
 //!   the robot for every scan (slow, an experiment; the mapper has no such field);
 //! - `--start-turn DEG`, `--start-ahead M`: start each climb this far off the true pose
 //!   (how much of a prediction's error the climb leaves);
+//! - `--beam-skip N`, `--beam-offset K`: climb with every (N+1)-th endpoint only, from the
+//!   K-th (the map is still built from every beam, as `gridslam map --beam-skip` does);
 //! - `--dump FILE`: one line per endpoint: scan, world x, y, bearing (deg), heading (deg),
 //!   slope of its score ahead (per metre), its score.
 
@@ -36,16 +38,18 @@ struct Options {
     cfg: MapperConfig,
     surfaces: bool,
     start_offset: Pose2,
+    beam_offset: usize,
     dump: Option<std::io::BufWriter<std::fs::File>>,
 }
 
 fn options() -> Result<Options, Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let usage = "usage: scale_probe SIM_DIR [--field-sigma M] [--fine-power P] [--hit P] \
-                 [--miss P] [--surfaces] [--start-turn DEG] [--start-ahead M] [--dump FILE]";
+                 [--miss P] [--surfaces] [--start-turn DEG] [--start-ahead M] [--beam-skip N] \
+                 [--beam-offset K] [--dump FILE]";
     let dir = std::path::PathBuf::from(args.next().ok_or(usage)?);
     let mut cfg = MapperConfig::default();
-    let (mut surfaces, mut dump) = (false, None);
+    let (mut surfaces, mut dump, mut beam_offset) = (false, None, 0);
     let mut start_offset = Pose2::IDENTITY;
     while let Some(a) = args.next() {
         let mut value = || args.next().ok_or(usage);
@@ -55,6 +59,8 @@ fn options() -> Result<Options, Box<dyn std::error::Error>> {
             "--hit" => cfg.sensor.hit_probability = value()?.parse()?,
             "--miss" => cfg.sensor.miss_probability = value()?.parse()?,
             "--surfaces" => surfaces = true,
+            "--beam-skip" => cfg.matcher.beam_skip = value()?.parse()?,
+            "--beam-offset" => beam_offset = value()?.parse()?,
             "--start-turn" => start_offset.theta = value()?.parse::<f64>()?.to_radians(),
             "--start-ahead" => start_offset.x = value()?.parse()?,
             "--dump" => dump = Some(std::io::BufWriter::new(std::fs::File::create(value()?)?)),
@@ -67,6 +73,7 @@ fn options() -> Result<Options, Box<dyn std::error::Error>> {
         cfg,
         surfaces,
         start_offset,
+        beam_offset,
         dump,
     })
 }
@@ -77,6 +84,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         cfg,
         surfaces,
         start_offset,
+        beam_offset,
         mut dump,
     } = options()?;
     let (scans, _, _) = read_all(&dir.join("log.clf.gz"), &ReaderOptions::default())?;
@@ -90,7 +98,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut scratch = InsertScratch::default();
     let mut beams = Vec::new();
     let mut last: Option<Pose2> = None;
-    let (mut n, mut ahead, mut left, mut turn) = (0usize, 0.0, 0.0, 0.0);
+    let (mut n, mut ahead, mut left, mut turn, mut turn_sq) = (0usize, 0.0, 0.0, 0.0, 0.0);
     let mut slopes = [0.0f64; CLASSES.len()];
     let mut counts = [0usize; CLASSES.len()];
     for (k, (scan, &pose)) in scans.iter().zip(&truth).enumerate() {
@@ -101,7 +109,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 continue;
             }
         }
-        let prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
+        let mut prepared = PreparedScan::new(scan, cfg.max_usable_range_m, 0);
+        prepared.hits = (prepared.hits.iter().skip(beam_offset))
+            .step_by(cfg.matcher.beam_skip + 1)
+            .copied()
+            .collect();
         if last.is_some() {
             let local;
             let f = if surfaces {
@@ -115,6 +127,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ahead += d.x;
             left += d.y;
             turn += d.theta;
+            turn_sq += d.theta * d.theta;
             let slope = |hits: &[[f32; 2]]| {
                 let at = |o: f64| scan_score(f, pose.compose(Pose2::new(o, 0.0, 0.0)), hits);
                 (at(H) - at(-H)) / (2.0 * H)
@@ -156,6 +169,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         left / m,
         (turn / m).to_degrees()
     );
+    println!("  rms turn {:.4} deg", (turn_sq / m).sqrt().to_degrees());
     for (c, (s, k)) in slopes.iter().zip(counts).enumerate() {
         let lo = if c == 0 { 0.0 } else { CLASSES[c - 1] };
         println!(

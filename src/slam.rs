@@ -357,7 +357,41 @@ pub fn map_scans_cancellable(
 /// refinement pass (each refines the scans and renders the next map from them as they
 /// come) and one for the check. From a file, memory holds the maps and a few bytes per
 /// scan, not the ranges; both give the same result.
+///
+/// Every stage sees each scan with the beams [`MapperConfig::min_beam_spacing_deg`] keeps
+/// ([`Scan::decimated`]), the same in memory and from a file.
 pub fn map_log_cancellable(
+    scans: Scans<'_>,
+    cfg: &MapperConfig,
+    map_resolution_m: f64,
+    progress: &mut dyn FnMut(usize),
+    cancel: &AtomicBool,
+) -> Result<SlamOutput, SlamError> {
+    let spacing_rad = cfg.min_beam_spacing_deg.to_radians();
+    match scans {
+        Scans::Memory(s) if s.iter().any(|scan| cfg.beam_stride(scan) > 1) => {
+            let kept: Vec<Scan> = s
+                .iter()
+                .map(|scan| scan.decimated(cfg.beam_stride(scan)))
+                .collect();
+            map_passes(
+                Scans::Memory(&kept),
+                cfg,
+                map_resolution_m,
+                progress,
+                cancel,
+            )
+        }
+        Scans::File(f) if spacing_rad > 0.0 => {
+            let f = f.decimating(spacing_rad);
+            map_passes(Scans::File(&f), cfg, map_resolution_m, progress, cancel)
+        }
+        _ => map_passes(scans, cfg, map_resolution_m, progress, cancel),
+    }
+}
+
+/// [`map_log_cancellable`] on scans already decimated.
+fn map_passes(
     scans: Scans<'_>,
     cfg: &MapperConfig,
     map_resolution_m: f64,

@@ -265,39 +265,114 @@ fn insert_beam_spacing_thins_the_maps_and_zero_or_absent_leaves_them_as_they_wer
         .stderr(predicates::str::contains("--insert-beam-spacing"));
 }
 
-#[test]
-fn a_dense_laser_is_warned_about_unless_its_beams_are_thinned() {
-    let tmp = tempfile::tempdir().unwrap();
-    // 1,081 beams over 180° (0.17° apart), the robot driving 0.2 m a scan before a
-    // toothed wall 2.5–3 m away.
-    let dense = tmp.path().join("dense.clf");
+/// A log of `beams` readings over 180° per scan (FLASER: 1,081 are 0.17° apart, 181 are
+/// 1°), the robot driving 0.2 m a scan before a toothed wall 2.5–3 m away; `keep` picks the
+/// readings of the 1,081-beam laser the log holds.
+fn toothed_wall_log(path: &Path, keep: impl Fn(usize) -> bool) {
     let mut text = String::new();
     for k in 0..12 {
         let x = 0.2 * k as f64;
         let ranges: Vec<String> = (0..1081)
+            .filter(|&i| keep(i))
             .map(|i| format!("{:.2}", 2.5 + 0.01 * (i % 50) as f64))
             .collect();
-        let ranges = ranges.join(" ");
         let t = 1.0 + k as f64;
         text.push_str(&format!(
-            "FLASER 1081 {ranges} {x} 0 0 {x} 0 0 {t} host {t}\n"
+            "FLASER {} {} {x} 0 0 {x} 0 0 {t} host {t}\n",
+            ranges.len(),
+            ranges.join(" ")
         ));
     }
-    std::fs::write(&dense, text).unwrap();
-    let warned = |args: &[&str], log: &Path| {
-        let out = gridslam()
-            .args(["map", "-q", "-p", "2", "--no-check", "--force", "-o"])
-            .arg(tmp.path().join("out"))
+    std::fs::write(path, text).unwrap();
+}
+
+#[test]
+fn a_dense_laser_is_mapped_one_beam_a_degree_and_warned_about_only_when_told_to_map_all() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dense = tmp.path().join("dense.clf");
+    toothed_wall_log(&dense, |_| true);
+    // The same scans as a 1° laser: every 6th reading.
+    let one_degree = tmp.path().join("one_degree.clf");
+    toothed_wall_log(&one_degree, |i| i % 6 == 0);
+    let run = |name: &str, args: &[&str], log: &Path| {
+        let out = tmp.path().join(name);
+        let done = gridslam()
+            // The largest reading repeats on every scan, but it is no "no return" marker.
+            .args([
+                "map",
+                "-q",
+                "-p",
+                "2",
+                "--force",
+                "--max-range",
+                "81.83",
+                "-o",
+            ])
+            .arg(&out)
             .args(args)
             .arg(log)
             .assert()
             .success();
-        String::from_utf8_lossy(&out.get_output().stderr).contains("--insert-beam-spacing 1")
+        let warned = String::from_utf8_lossy(&done.get_output().stderr)
+            .contains("leave --min-beam-spacing at its default");
+        let stats: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("stats.json")).unwrap())
+                .unwrap();
+        (out, warned, stats["beam_stride"].as_u64())
     };
-    assert!(warned(&[], &dense), "0.17° apart, every beam inserted");
-    assert!(!warned(&["--insert-beam-spacing", "1"], &dense), "thinned");
+    let poses = |dir: &Path| -> Vec<f64> {
+        std::fs::read_to_string(dir.join("trajectory.tum"))
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .flat_map(|l| l.split_whitespace().map(|v| v.parse::<f64>().unwrap()))
+            .collect()
+    };
+    let (default, warned, stride) = run("default", &[], &dense);
+    assert!(!warned, "the default maps one beam a degree");
+    assert_eq!(stride, Some(6));
+    // One beam a degree is the 1° laser's run: the same poses (to the last digit but for
+    // the angle increment's rounding, 1/6° times 6 against 1°) and the same map.
+    let (one, _, one_stride) = run("one", &[], &one_degree);
+    assert_eq!(one_stride, Some(1));
+    let (a, b) = (poses(&default), poses(&one));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() < 1e-6, "{x} against {y}");
+    }
+    let map = |dir: &Path| std::fs::read(dir.join("map.pgm")).unwrap();
+    assert_eq!(map(&default), map(&one));
+    // Read again from the file for each pass, the scans are decimated alike.
+    let (streamed, _, _) = run("streamed", &["--scan-memory", "0"], &dense);
+    for f in ["trajectory.tum", "map.pgm"] {
+        assert_eq!(
+            std::fs::read(default.join(f)).unwrap(),
+            std::fs::read(streamed.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // Every beam: other maps, and the warning.
+    let (every, warned, stride) = run("every", &["--min-beam-spacing", "0"], &dense);
+    assert!(warned, "0.17° apart, every beam mapped");
+    assert_eq!(stride, Some(1));
+    assert_ne!(map(&every), map(&default));
+    let (_, warned, _) = run(
+        "thinned",
+        &["--min-beam-spacing", "0", "--insert-beam-spacing", "1"],
+        &dense,
+    );
+    assert!(!warned, "every beam matched, the inserted ones thinned");
     let office = short_office_log(tmp.path(), 400);
-    assert!(!warned(&[], &office), "the office's 1° laser");
+    let (_, warned, stride) = run("office", &[], &office);
+    assert!(!warned, "the office's 1° laser");
+    assert_eq!(stride, Some(1));
+    gridslam()
+        .args(["map", "-q", "--min-beam-spacing=-1", "-o"])
+        .arg(tmp.path().join("bad"))
+        .arg(&dense)
+        .assert()
+        .failure()
+        .stderr(predicates::str::contains("--min-beam-spacing"));
 }
 
 #[test]

@@ -370,10 +370,22 @@ fn the_fault_log_maps_on_every_seed_when_the_wide_search_tests_the_odometry_not_
 /// The bundled log `name`'s world, route and settings simulated again with `edit` applied
 /// to its `sim.toml`.
 fn resimulated(name: &str, edit: impl FnOnce(&mut gridslam::sim::SimConfig)) -> Bundled {
+    resimulated_moved(name, (0.0, 0.0), edit)
+}
+
+/// [`resimulated`] with the world's origin moved by `shift` (metres) first: a fraction of
+/// a cell puts every wall off the maps' cell boundaries, as no real building is on them.
+fn resimulated_moved(
+    name: &str,
+    shift: (f64, f64),
+    edit: impl FnOnce(&mut gridslam::sim::SimConfig),
+) -> Bundled {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("maps")
         .join(name);
-    let b = bundled(name);
+    let mut b = bundled(name);
+    b.world.origin_x_m += shift.0;
+    b.world.origin_y_m += shift.1;
     let mut cfg: gridslam::sim::SimConfig =
         toml::from_str(&std::fs::read_to_string(dir.join("sim.toml")).unwrap()).unwrap();
     edit(&mut cfg);
@@ -384,6 +396,41 @@ fn resimulated(name: &str, edit: impl FnOnce(&mut gridslam::sim::SimConfig)) -> 
         scans: sim.scans,
         truth: sim.truth,
         world: b.world,
+    }
+}
+
+#[test]
+fn a_laser_with_six_beams_a_degree_is_mapped_one_beam_a_degree_and_holds_the_1_km_loop() {
+    // The 1 km loop seen by 1,081 beams over 180° (a Hokuyo-like 0.17°), its walls moved
+    // off the cell grid and the robot driving 0.973 m/s, so that neither the walls nor the
+    // scans sit at one phase of the cells (README, "Known limitation: lasers with many
+    // beams per degree"). Measured: every beam mapped, 1.32 m (seed 0); one a degree,
+    // 0.025 / 0.045 m (seeds 0 / 1), map F1 0.88 / 0.87.
+    let b = resimulated_moved("long_loop", (-0.0123, 0.0129), |cfg| {
+        cfg.laser.n_beams = 1081;
+        cfg.motion.speed_mps = 0.973;
+    });
+    let every_beam = MapperConfig {
+        min_beam_spacing_deg: 0.0,
+        ..Default::default()
+    };
+    let (every_ate, every_q) = map_and_measure(&b, &every_beam);
+    eprintln!("1,081 beams, every one mapped: ATE {every_ate:.4} m, {every_q}");
+    for seed in [0, 1] {
+        let cfg = MapperConfig {
+            seed,
+            ..Default::default()
+        };
+        let (e, q) = map_and_measure(&b, &cfg);
+        eprintln!("1,081 beams, one a degree, seed {seed}: ATE {e:.4} m, {q}");
+        assert!(e < 0.07, "seed {seed}: ATE {e} m");
+        assert!(q.f1 >= 0.8, "seed {seed}: {q}");
+        if seed == 0 {
+            assert!(
+                every_ate > 4.0 * e,
+                "every beam mapped: ATE {every_ate} m against {e} m one a degree"
+            );
+        }
     }
 }
 

@@ -49,6 +49,12 @@ pub struct FilterFlags {
     /// many beams per degree; 1 is the measured setting (default 0: every return).
     #[arg(long, value_name = "CELLS")]
     pub insert_beam_spacing: Option<f64>,
+    /// Map every n-th beam of each scan only, n the largest that keeps those beams at most
+    /// this far apart, degrees: a laser with 1,081 beams over 180° is mapped with 181, one
+    /// per degree, the spacing the filter's constants are measured at (default 1; 0: every
+    /// beam).
+    #[arg(long, value_name = "DEG")]
+    pub min_beam_spacing: Option<f64>,
     /// Odometry noise: translation per translation [GMapping: srr] (default 0.1).
     #[arg(long)]
     pub srr: Option<f64>,
@@ -495,6 +501,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("resolution_m", "--resolution"),
     ("max_usable_range_m", "--max-usable-range"),
     ("insert_beam_spacing_cells", "--insert-beam-spacing"),
+    ("min_beam_spacing_deg", "--min-beam-spacing"),
     ("linear_update_m", "--linear-update"),
     ("angular_update_rad", "--angular-update"),
     ("resample_threshold", "--resample-threshold"),
@@ -645,6 +652,7 @@ impl FilterFlags {
         }
         set!(self.max_usable_range, cfg.max_usable_range_m);
         set!(self.insert_beam_spacing, cfg.insert_beam_spacing_cells);
+        set!(self.min_beam_spacing, cfg.min_beam_spacing_deg);
         set!(self.srr, cfg.motion.srr);
         set!(self.srt, cfg.motion.srt);
         set!(self.str_, cfg.motion.str_);

@@ -11,7 +11,7 @@ use gridslam::check::CheckReport;
 use gridslam::export::{poses_for_scans, read_tum};
 use gridslam::export::{PreviewLink, CLOSURE_RGB, REJECTED_CLOSURE_RGB};
 use gridslam::filter::{MapperConfig, StepStats};
-use gridslam::log::{LogStats, NoReturnMarker, ScanLog, Scans};
+use gridslam::log::{beam_stride, LogStats, NoReturnMarker, ScanLog, Scans};
 use gridslam::output::OutputDir;
 use gridslam::slam::{check_trajectory, map_log_cancellable, SlamError, Timings};
 use serde::Serialize;
@@ -79,6 +79,8 @@ struct RunStats<'a> {
     /// The angle the filter's map frame was turned by from the odometry's, degrees
     /// (`align_to_walls`); the outputs are in the odometry's frame.
     map_rotation_deg: f64,
+    /// Every n-th beam of the log's densest laser was mapped (`min_beam_spacing_deg`).
+    beam_stride: usize,
     /// Processed scans where some particle's match was blind (`matcher.blind_score`) and
     /// it dead-reckoned.
     blind_scans: usize,
@@ -106,23 +108,25 @@ struct RunStats<'a> {
     check: Option<&'a CheckReport>,
 }
 
-/// Beams closer than this (0.3°) make a biased map when every one is inserted: measured
-/// at 0.17° (the 1 km loop 0.12 m off, 0.013 m with `--insert-beam-spacing 1`); at 0.33°
-/// and 0.5° the measurements did not tell (README, "Known limitation: lasers with many
-/// beams per degree").
+/// Beams closer than this (0.3°) make a biased map when every one is mapped: measured at
+/// 0.17° (the 1 km loop 0.12 m off with every beam; README, "Known limitation: lasers with
+/// many beams per degree").
 const DENSE_LASER_INCREMENT_RAD: f64 = 0.3 * std::f64::consts::PI / 180.0;
 
-/// The advice to thin the inserted beams, for a log whose laser is that dense and a run
-/// that inserts every beam.
+/// The warning for a log whose laser is that dense and a run that maps its beams that
+/// close (`--min-beam-spacing` turned down) and inserts every one.
 fn dense_laser_warning(stats: &LogStats, cfg: &MapperConfig) -> Option<String> {
     let increment = stats.finest_beam_increment_rad?;
-    (increment < DENSE_LASER_INCREMENT_RAD && cfg.insert_beam_spacing_cells == 0.0).then(|| {
+    let mapped = increment * beam_stride(increment, cfg.min_beam_spacing_deg.to_radians()) as f64;
+    (mapped < DENSE_LASER_INCREMENT_RAD && cfg.insert_beam_spacing_cells == 0.0).then(|| {
         format!(
-            "warning: the laser's beams are {:.2} deg apart ({:.1} per degree); inserting \
-             every one biases the map (README, 'Known limitation: lasers with many beams \
-             per degree'): consider --insert-beam-spacing 1",
+            "warning: the laser's beams are {:.2} deg apart and --min-beam-spacing {} maps \
+             them {:.2} deg apart; mapping beams that close biases the map (README, 'Known \
+             limitation: lasers with many beams per degree'): leave --min-beam-spacing at \
+             its default (1)",
             increment.to_degrees(),
-            1.0 / increment.to_degrees()
+            cfg.min_beam_spacing_deg,
+            mapped.to_degrees()
         )
     })
 }
@@ -187,7 +191,17 @@ pub fn run(args: &MapArgs) -> Result<()> {
     if let Some(tum) = &args.check_only {
         return check_only(args, &cfg, map_resolution, tum, &out);
     }
-    let log = args.input.load_within(&args.log, cfg.scan_memory_bytes())?;
+    let mut log = args.input.load_within(&args.log, cfg.scan_memory_bytes())?;
+    if let ScanLog::Memory(scans) = &mut log.scans {
+        // Here and in place, so that a dense laser's log is not held twice
+        // (`map_log_cancellable` decimates a copy).
+        for scan in scans.iter_mut() {
+            let stride = cfg.beam_stride(scan);
+            if stride > 1 {
+                *scan = scan.decimated(stride);
+            }
+        }
+    }
     if let Some(NoReturnMarker {
         range_m, readings, ..
     }) = log.marker
@@ -270,6 +284,10 @@ pub fn run(args: &MapArgs) -> Result<()> {
             .count(),
         odometry_glitches: output.odometry_glitches,
         map_rotation_deg: output.frame_rotation_rad.to_degrees(),
+        beam_stride: log
+            .stats
+            .finest_beam_increment_rad
+            .map_or(1, |i| beam_stride(i, cfg.min_beam_spacing_deg.to_radians())),
         blind_scans: output
             .stats
             .iter()

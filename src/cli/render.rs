@@ -30,6 +30,10 @@ pub struct RenderArgs {
     /// --insert-beam-spacing` does (0: every return).
     #[arg(long, default_value_t = 0.0, value_name = "CELLS")]
     pub insert_beam_spacing: f64,
+    /// Render every n-th beam only, n the largest that keeps those beams at most this far
+    /// apart, degrees, as `map --min-beam-spacing` does (0: every beam).
+    #[arg(long, default_value_t = 1.0, value_name = "DEG")]
+    pub min_beam_spacing: f64,
     /// Overwrite gridslam's files in an existing output directory.
     #[arg(long)]
     pub force: bool,
@@ -48,11 +52,23 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         "--max-usable-range is {}, must be a positive number of metres",
         args.max_usable_range
     );
+    anyhow::ensure!(
+        args.min_beam_spacing.is_finite() && (0.0..=90.0).contains(&args.min_beam_spacing),
+        "--min-beam-spacing is {}, must lie in [0, 90] degrees",
+        args.min_beam_spacing
+    );
     let out = OutputDir::prepare(&args.output, args.force)?;
     let log = args.input.load(&args.log)?;
     let trajectory = read_tum(&args.poses)?;
     let total_scans = log.scans.len();
-    let (scans, poses) = poses_for_scans(log.scans, &trajectory);
+    let (mut scans, poses) = poses_for_scans(log.scans, &trajectory);
+    let spacing_rad = args.min_beam_spacing.to_radians();
+    for scan in &mut scans {
+        let stride = scan.geometry.stride_for_spacing(spacing_rad);
+        if stride > 1 {
+            *scan = scan.decimated(stride);
+        }
+    }
     anyhow::ensure!(
         !scans.is_empty(),
         "no scan of '{}' has a pose in '{}' (poses are matched to scans by timestamp)",

@@ -29,6 +29,17 @@ pub struct MapperConfig {
     /// still uses every return. 0 (the default) inserts every beam; 1 is the measured
     /// setting for lasers with many beams per degree.
     pub insert_beam_spacing_cells: f64,
+    /// Each scan is mapped with every n-th beam only, n the largest that keeps those beams
+    /// at most this far apart, degrees ([`LaserGeometry::stride_for_spacing`]): a laser
+    /// with 1,081 beams over 180° is mapped with 181, one per degree, as if it were the
+    /// 1° laser the filter's constants are measured with (GMapping's, and the real logs').
+    /// Lasers with beams this far apart or more are mapped as they are. 0 maps every beam.
+    /// Why: neighbouring beams much closer than a degree do not measure independently,
+    /// and mapped one by one they sharpen the weights and bias the maps (README, "Known
+    /// limitation: lasers with many beams per degree").
+    ///
+    /// [`LaserGeometry::stride_for_spacing`]: crate::log::LaserGeometry::stride_for_spacing
+    pub min_beam_spacing_deg: f64,
     /// A scan is processed after the robot travelled this far since the last processed
     /// scan, metres (GMapping `linearUpdate`).
     pub linear_update_m: f64,
@@ -121,6 +132,7 @@ impl Default for MapperConfig {
             resolution_m: 0.05,
             max_usable_range_m: 80.0,
             insert_beam_spacing_cells: 0.0,
+            min_beam_spacing_deg: 1.0,
             linear_update_m: 1.0,
             angular_update_rad: 0.5,
             resample_threshold: 0.5,
@@ -156,6 +168,12 @@ impl MapperConfig {
         self.insert_beam_spacing_cells * self.resolution_m
     }
 
+    /// The stride [`MapperConfig::min_beam_spacing_deg`] gives `scan`.
+    pub fn beam_stride(&self, scan: &crate::log::Scan) -> usize {
+        scan.geometry
+            .stride_for_spacing(self.min_beam_spacing_deg.to_radians())
+    }
+
     /// [`MapperConfig::scan_memory_mib`] in bytes.
     pub fn scan_memory_bytes(&self) -> u64 {
         (self.scan_memory_mib * 1024.0 * 1024.0) as u64
@@ -186,6 +204,14 @@ impl MapperConfig {
                 "insert_beam_spacing_cells is {}, must lie in [0, 100]",
                 self.insert_beam_spacing_cells
             )));
+        }
+        if !(self.min_beam_spacing_deg.is_finite()
+            && (0.0..=90.0).contains(&self.min_beam_spacing_deg))
+        {
+            return e(format!(
+                "min_beam_spacing_deg is {}, must lie in [0, 90]",
+                self.min_beam_spacing_deg
+            ));
         }
         pos("linear_update_m", self.linear_update_m, 1000.0)?;
         pos("angular_update_rad", self.angular_update_rad, 100.0)?;

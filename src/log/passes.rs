@@ -82,6 +82,10 @@ pub struct LogFile {
     source: Source,
     max_range_m: Option<f64>,
     stamps: Vec<ScanStamp>,
+    /// Each scan read is handed on with every n-th beam only, n its
+    /// [`LaserGeometry::stride_for_spacing`](super::LaserGeometry::stride_for_spacing) of
+    /// this, radians (0: every beam).
+    decimate_to_rad: f64,
 }
 
 /// A pass under way: the scans of the re-read are checked against the stamps and handed to
@@ -142,6 +146,10 @@ impl<E: From<LogError>> Pass<'_, '_, E> {
         if let Some(m) = self.file.max_range_m {
             scan.geometry.max_range_m = m;
         }
+        let stride = scan.geometry.stride_for_spacing(self.file.decimate_to_rad);
+        if stride > 1 {
+            scan = scan.decimated(stride);
+        }
         self.buf.push(scan);
         self.next += 1;
         if self.buf.len() >= self.chunk.max(1) {
@@ -191,6 +199,15 @@ impl LogFile {
     /// The file.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// The same file, its scans handed on by every pass with every n-th beam only, n the
+    /// largest that keeps them at most `spacing_rad` apart ([`Scan::decimated`]).
+    pub fn decimating(&self, spacing_rad: f64) -> LogFile {
+        LogFile {
+            decimate_to_rad: spacing_rad,
+            ..self.clone()
+        }
     }
 
     /// Reads the file again and calls `visit` with each run of up to `chunk` consecutive
@@ -294,6 +311,7 @@ pub fn load_scans(
                 source: Source::Bag(b),
                 max_range_m: None,
                 stamps,
+                decimate_to_rad: 0.0,
             }),
         };
         return Ok(finish(scans, stats, counter, max_range_m));
@@ -331,6 +349,7 @@ pub fn load_scans(
             source: Source::Carmen(opts.clone()),
             max_range_m: None,
             stamps,
+            decimate_to_rad: 0.0,
         }),
     };
     Ok(finish(scans, stats, counter, max_range_m))

@@ -53,6 +53,29 @@ impl LaserGeometry {
     pub fn beam_angle(&self, i: usize) -> f64 {
         self.start_angle_rad + self.angle_increment_rad * i as f64
     }
+
+    /// [`beam_stride`] of this laser's beams.
+    pub fn stride_for_spacing(&self, spacing_rad: f64) -> usize {
+        beam_stride(self.angle_increment_rad, spacing_rad)
+    }
+}
+
+/// The largest `n` such that every `n`-th of beams `increment_rad` apart lies at most
+/// `spacing_rad` apart: 1 where the beams already lie that far apart (or `spacing_rad` is
+/// 0), 6 for beams 1/6° apart at 1°.
+pub fn beam_stride(increment_rad: f64, spacing_rad: f64) -> usize {
+    let step = increment_rad.abs();
+    if !(spacing_rad > 0.0 && step > 0.0) {
+        return 1;
+    }
+    // The tolerance keeps 1,081 beams over 180° (1/6° apart, in floating point a hair
+    // over) at exactly 6.
+    let n = (spacing_rad / step * (1.0 + 1e-9)).floor();
+    if n >= 1.0 {
+        n.min(u32::MAX as f64) as usize
+    } else {
+        1
+    }
 }
 
 /// One laser scan with the odometry at its time.
@@ -90,6 +113,22 @@ impl Scan {
     /// Pose of the laser in the odometry frame.
     pub fn laser_odometry_pose(&self) -> Pose2 {
         self.odometry.compose(self.laser_offset)
+    }
+
+    /// The scan with every `stride`-th beam only, from the first: as the same laser with
+    /// `stride` times its angle increment would have measured it. `stride` 0 or 1 gives
+    /// the scan as it is.
+    pub fn decimated(&self, stride: usize) -> Scan {
+        let stride = stride.max(1);
+        Scan {
+            ranges: self.ranges.iter().step_by(stride).copied().collect(),
+            geometry: LaserGeometry {
+                angle_increment_rad: self.geometry.angle_increment_rad * stride as f64,
+                ..self.geometry
+            },
+            host: self.host.clone(),
+            ..*self
+        }
     }
 
     /// Endpoint of beam `i` at `range_m` in the robot frame.
@@ -134,4 +173,54 @@ pub enum Record {
     Scan(Scan),
     /// A parameter.
     Param(Param),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_stride_keeps_the_beams_at_most_the_spacing_apart() {
+        let deg = |d: f64| d.to_radians();
+        // 1,081 beams over 180° as the old format spreads them: exactly 6 at 1°.
+        let dense = LaserGeometry::for_old_format(1081, 81.83);
+        assert_eq!(dense.stride_for_spacing(deg(1.0)), 6);
+        assert_eq!(beam_stride(deg(0.25), deg(1.0)), 4);
+        assert_eq!(beam_stride(deg(0.5), deg(1.0)), 2);
+        assert_eq!(beam_stride(deg(1.0 / 3.0), deg(1.0)), 3);
+        // A hair over: still at most the spacing.
+        assert_eq!(beam_stride(deg(0.34), deg(1.0)), 2);
+        // Beams already that far apart, or farther, and no spacing asked: every beam.
+        assert_eq!(beam_stride(deg(1.0), deg(1.0)), 1);
+        assert_eq!(beam_stride(deg(0.7), deg(1.0)), 1);
+        assert_eq!(beam_stride(deg(2.0), deg(1.0)), 1);
+        assert_eq!(beam_stride(deg(0.25), 0.0), 1);
+        assert_eq!(beam_stride(0.0, deg(1.0)), 1);
+        // A laser turning the other way counts by the size of its increment.
+        assert_eq!(beam_stride(-deg(0.25), deg(1.0)), 4);
+    }
+
+    #[test]
+    fn a_decimated_scan_is_the_same_laser_with_every_nth_beam() {
+        let mut scan = Scan::test_flaser(
+            (0..1081).map(|i| 1.0 + i as f64 * 0.001).collect(),
+            Pose2::new(1.0, 2.0, 0.3),
+            5.0,
+        );
+        scan.line = 7;
+        let d = scan.decimated(6);
+        assert_eq!(d.ranges.len(), 181);
+        for (j, &r) in d.ranges.iter().enumerate() {
+            assert_eq!(r, scan.ranges[6 * j]);
+            let (a, b) = (d.geometry.beam_angle(j), scan.geometry.beam_angle(6 * j));
+            assert!((a - b).abs() < 1e-12, "beam {j}: {a} against {b}");
+        }
+        assert_eq!(d.geometry.max_range_m, scan.geometry.max_range_m);
+        assert_eq!(
+            (d.odometry, d.timestamp_s, d.line, d.source),
+            (scan.odometry, scan.timestamp_s, scan.line, scan.source)
+        );
+        assert_eq!(scan.decimated(1), scan);
+        assert_eq!(scan.decimated(0), scan);
+    }
 }
