@@ -45,8 +45,9 @@ pub struct FilterFlags {
     #[arg(long, value_name = "M")]
     pub max_usable_range: Option<f64>,
     /// Insert a return into the maps only where it lies at least this many cells round the
-    /// arc from the last one inserted; the matcher still uses every return. For lasers with
-    /// many beams per degree; 1 is the measured setting (default 0: every return).
+    /// arc from the last one inserted; the matcher still uses every return. An experiment
+    /// for lasers with many beams per degree, superseded by --min-beam-spacing (default 0:
+    /// every return).
     #[arg(long, value_name = "CELLS")]
     pub insert_beam_spacing: Option<f64>,
     /// Map every n-th beam of each scan only, n the largest that keeps those beams at most

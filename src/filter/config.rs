@@ -26,8 +26,9 @@ pub struct MapperConfig {
     /// Returns are inserted into the maps only where they lie at least this many cells
     /// apart round the arc from the last one inserted (see
     /// [`PreparedScan::thinned`](crate::matching::PreparedScan::thinned)); the matcher
-    /// still uses every return. 0 (the default) inserts every beam; 1 is the measured
-    /// setting for lasers with many beams per degree.
+    /// still uses every return. 0 (the default) inserts every beam. An experiment for
+    /// lasers with many beams per degree, superseded by `min_beam_spacing_deg`: it mends
+    /// the grid-aligned 1 km loop, and is erratic with its walls off the grid (README).
     pub insert_beam_spacing_cells: f64,
     /// Each scan is mapped with every n-th beam only, n the largest that keeps those beams
     /// at most this far apart, degrees ([`LaserGeometry::stride_for_spacing`]): a laser
