@@ -10,7 +10,7 @@ use crate::filter::{
 };
 use crate::geometry::{wrap_angle, Pose2};
 use crate::grid::TiledGrid;
-use crate::log::{LogError, Scan, Scans};
+use crate::log::{decimated_scans, LogError, Scan, Scans};
 use crate::matching::{hill_climb, LikelihoodField, PreparedScan};
 use crate::render::{render_map, render_scans, MapRenderer, RenderConfig, RenderError};
 use nalgebra::Matrix3;
@@ -309,6 +309,9 @@ pub fn check_trajectory(
     cfg: &MapperConfig,
     map_resolution_m: f64,
 ) -> Result<(TiledGrid, CheckReport), SlamError> {
+    // The beams a mapping run would have used (`min_beam_spacing_deg`).
+    let decimated = decimated_scans(scans, cfg.min_beam_spacing_deg.to_radians());
+    let scans = decimated.as_deref().unwrap_or(scans);
     let map = render_map(
         scans,
         poses,
@@ -369,19 +372,16 @@ pub fn map_log_cancellable(
 ) -> Result<SlamOutput, SlamError> {
     let spacing_rad = cfg.min_beam_spacing_deg.to_radians();
     match scans {
-        Scans::Memory(s) if s.iter().any(|scan| cfg.beam_stride(scan) > 1) => {
-            let kept: Vec<Scan> = s
-                .iter()
-                .map(|scan| scan.decimated(cfg.beam_stride(scan)))
-                .collect();
-            map_passes(
+        Scans::Memory(s) => match decimated_scans(s, spacing_rad) {
+            Some(kept) => map_passes(
                 Scans::Memory(&kept),
                 cfg,
                 map_resolution_m,
                 progress,
                 cancel,
-            )
-        }
+            ),
+            None => map_passes(scans, cfg, map_resolution_m, progress, cancel),
+        },
         Scans::File(f) if spacing_rad > 0.0 => {
             let f = f.decimating(spacing_rad);
             map_passes(Scans::File(&f), cfg, map_resolution_m, progress, cancel)

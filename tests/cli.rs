@@ -351,6 +351,24 @@ fn a_dense_laser_is_mapped_one_beam_a_degree_and_warned_about_only_when_told_to_
             "{f}"
         );
     }
+    // The check of a given trajectory sees the same beams.
+    let checked = |name: &str, log: &Path, tum: &Path| {
+        let out = tmp.path().join(name);
+        gridslam()
+            .args(["map", "-q", "--force", "--max-range", "81.83", "-o"])
+            .arg(&out)
+            .arg("--check-only")
+            .arg(tum)
+            .arg(log)
+            .assert()
+            .success();
+        map(&out)
+    };
+    let tum = default.join("trajectory.tum");
+    assert_eq!(
+        checked("check_dense", &dense, &tum),
+        checked("check_one", &one_degree, &tum)
+    );
     // Every beam: other maps, and the warning.
     let (every, warned, stride) = run("every", &["--min-beam-spacing", "0"], &dense);
     assert!(warned, "0.17° apart, every beam mapped");

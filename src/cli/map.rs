@@ -11,7 +11,7 @@ use gridslam::check::CheckReport;
 use gridslam::export::{poses_for_scans, read_tum};
 use gridslam::export::{PreviewLink, CLOSURE_RGB, REJECTED_CLOSURE_RGB};
 use gridslam::filter::{MapperConfig, StepStats};
-use gridslam::log::{beam_stride, LogStats, NoReturnMarker, ScanLog, Scans};
+use gridslam::log::{beam_stride, decimate_scans, LogStats, NoReturnMarker, ScanLog, Scans};
 use gridslam::output::OutputDir;
 use gridslam::slam::{check_trajectory, map_log_cancellable, SlamError, Timings};
 use serde::Serialize;
@@ -195,12 +195,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
     if let ScanLog::Memory(scans) = &mut log.scans {
         // Here and in place, so that a dense laser's log is not held twice
         // (`map_log_cancellable` decimates a copy).
-        for scan in scans.iter_mut() {
-            let stride = cfg.beam_stride(scan);
-            if stride > 1 {
-                *scan = scan.decimated(stride);
-            }
-        }
+        decimate_scans(scans, cfg.min_beam_spacing_deg.to_radians());
     }
     if let Some(NoReturnMarker {
         range_m, readings, ..

@@ -62,13 +62,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let trajectory = read_tum(&args.poses)?;
     let total_scans = log.scans.len();
     let (mut scans, poses) = poses_for_scans(log.scans, &trajectory);
-    let spacing_rad = args.min_beam_spacing.to_radians();
-    for scan in &mut scans {
-        let stride = scan.geometry.stride_for_spacing(spacing_rad);
-        if stride > 1 {
-            *scan = scan.decimated(stride);
-        }
-    }
+    gridslam::log::decimate_scans(&mut scans, args.min_beam_spacing.to_radians());
     anyhow::ensure!(
         !scans.is_empty(),
         "no scan of '{}' has a pose in '{}' (poses are matched to scans by timestamp)",

@@ -169,12 +169,6 @@ impl MapperConfig {
         self.insert_beam_spacing_cells * self.resolution_m
     }
 
-    /// The stride [`MapperConfig::min_beam_spacing_deg`] gives `scan`.
-    pub fn beam_stride(&self, scan: &crate::log::Scan) -> usize {
-        scan.geometry
-            .stride_for_spacing(self.min_beam_spacing_deg.to_radians())
-    }
-
     /// [`MapperConfig::scan_memory_mib`] in bytes.
     pub fn scan_memory_bytes(&self) -> u64 {
         (self.scan_memory_mib * 1024.0 * 1024.0) as u64

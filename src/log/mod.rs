@@ -21,5 +21,7 @@ pub use max_range::{detect_no_return_range, set_max_range, NoReturnCounter, NoRe
 pub use passes::{
     load_scans, ChunkVisitor, LoadedScans, LogFile, ScanLog, ScanStamp, Scans, PASS_CHUNK_SCANS,
 };
-pub use record::{beam_stride, LaserGeometry, Param, Record, Scan, ScanSource};
+pub use record::{
+    beam_stride, decimate_scans, decimated_scans, LaserGeometry, Param, Record, Scan, ScanSource,
+};
 pub use stats::{LogStats, MessageCounts, NoReturnCounts, MAX_KEPT_WARNINGS};

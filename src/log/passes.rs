@@ -146,9 +146,8 @@ impl<E: From<LogError>> Pass<'_, '_, E> {
         if let Some(m) = self.file.max_range_m {
             scan.geometry.max_range_m = m;
         }
-        let stride = scan.geometry.stride_for_spacing(self.file.decimate_to_rad);
-        if stride > 1 {
-            scan = scan.decimated(stride);
+        if let Some(d) = scan.decimated_to(self.file.decimate_to_rad) {
+            scan = d;
         }
         self.buf.push(scan);
         self.next += 1;

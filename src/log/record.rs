@@ -60,6 +60,27 @@ impl LaserGeometry {
     }
 }
 
+/// Each of `scans` [`decimated_to`](Scan::decimated_to) `spacing_rad`, in place.
+pub fn decimate_scans(scans: &mut [Scan], spacing_rad: f64) {
+    for scan in scans {
+        if let Some(d) = scan.decimated_to(spacing_rad) {
+            *scan = d;
+        }
+    }
+}
+
+/// Copies of `scans` [`decimated_to`](Scan::decimated_to) `spacing_rad`, or `None` when
+/// no scan loses a beam.
+pub fn decimated_scans(scans: &[Scan], spacing_rad: f64) -> Option<Vec<Scan>> {
+    let needed = |s: &Scan| s.geometry.stride_for_spacing(spacing_rad) > 1;
+    scans.iter().any(needed).then(|| {
+        scans
+            .iter()
+            .map(|s| s.decimated_to(spacing_rad).unwrap_or_else(|| s.clone()))
+            .collect()
+    })
+}
+
 /// The largest `n` such that every `n`-th of beams `increment_rad` apart lies at most
 /// `spacing_rad` apart: 1 where the beams already lie that far apart (or `spacing_rad` is
 /// 0), 6 for beams 1/6° apart at 1°.
@@ -129,6 +150,13 @@ impl Scan {
             host: self.host.clone(),
             ..*self
         }
+    }
+
+    /// The scan [`decimated`](Self::decimated) by its stride for `spacing_rad`
+    /// ([`LaserGeometry::stride_for_spacing`]), or `None` when that keeps every beam.
+    pub fn decimated_to(&self, spacing_rad: f64) -> Option<Scan> {
+        let stride = self.geometry.stride_for_spacing(spacing_rad);
+        (stride > 1).then(|| self.decimated(stride))
     }
 
     /// Endpoint of beam `i` at `range_m` in the robot frame.
