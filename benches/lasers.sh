@@ -5,14 +5,20 @@
 # scale (truth / estimate: above 1, the map came out short) and map F1 per laser and seed.
 # The README's "Known limitation: a laser that sees behind" quotes it.
 #
-# usage: [LASERS="sick f240 f270 f360 lds urg"] [FLAGS="--linear-update 0.5"] benches/lasers.sh [WORLD] [SEEDS]
+# usage: [LASERS="sick f240 f270 f360 lds urg"] [FLAGS="--linear-update 0.5"] [OFFGRID=1]
+#        benches/lasers.sh [WORLD] [SEEDS]
 #   sick  the bundled laser: 180 beams over 180 degrees (FLASER)
 #   fNNN  NNN beams over NNN degrees, the world's range and noise
+#   dNNN  NNN beams over 180 degrees (d1081: 1/6 degree apart, d540, d360)
+#   h1081 1,081 beams over 270 degrees (a Hokuyo UTM-30LX's 0.25 degrees)
 #   lds   360 beams over 360 degrees, 3.5 m, 3 cm noise, 0.22 m/s (a TurtleBot's LDS)
 #   urg   682 beams over 240 degrees, 5.6 m, 1.5 cm noise (a Hokuyo URG)
 #   rear  the bundled laser turned to look backwards (offset [0, 0, pi]): what a robot
 #         driving in reverse sees
-# FLAGS go to every `gridslam map`.
+# FLAGS go to every `gridslam map`. OFFGRID=1 moves the world's origin by a fraction of a
+# cell (-0.0123, +0.0129 m: no wall on the maps' cell boundaries) and drives the route at
+# 0.973 times the world's speed (no scan a whole number of cells from the last), as the
+# README's "Known limitation: lasers with many beams per degree" measures the lasers.
 set -euo pipefail
 world=${1:-maps/loop}
 seeds=${2:-3}
@@ -49,6 +55,22 @@ open(path, "w").write("\n".join(lines))
 PY
 }
 
+worldyaml="$world/world.yaml"
+if [ "${OFFGRID:-0}" = 1 ]; then
+  mkdir -p "$work/world"
+  image=$(awk '/^image:/{print $2}' "$world/world.yaml")
+  ln -s "$(cd "$world" && pwd)/$image" "$work/world/$image"
+  python3 - "$world/world.yaml" "$work/world/world.yaml" <<'PY'
+import re, sys
+text = open(sys.argv[1]).read()
+def moved(m):
+    x, y, t = (float(v) for v in m.group(1).split(","))
+    return f"origin: [{x - 0.0123}, {y + 0.0129}, {t}]"
+open(sys.argv[2], "w").write(re.sub(r"origin: \[([^\]]*)\]", moved, text))
+PY
+  worldyaml="$work/world/world.yaml"
+fi
+
 printf '%-6s %4s %9s %9s %6s\n' laser seed ate_m scale f1
 for laser in ${LASERS:-sick f240 f270 f360 lds urg}; do
   for seed in $(seq 0 $((seeds - 1))); do
@@ -78,16 +100,25 @@ for laser in ${LASERS:-sick f240 f270 f360 lds urg}; do
         set_key "$d/sim.toml" laser max_range_m 6.0
         set_key "$d/sim.toml" range_noise sigma_m 0.015
         set_key "$d/sim.toml" range_noise rounding_m 0.001 ;;
+      d[0-9]*)
+        set_key "$d/sim.toml" laser n_beams "${laser#d}" ;;
+      h1081)
+        set_key "$d/sim.toml" laser n_beams 1081
+        set_key "$d/sim.toml" laser field_of_view_deg 270.0 ;;
       rear)
         set_key "$d/sim.toml" laser offset "[0.0, 0.0, 3.141592653589793]" ;;
       *) echo "unknown laser $laser" >&2; exit 2 ;;
     esac
-    "$bin" simulate "$world/world.yaml" --route "$world/route.txt" --config "$d/sim.toml" \
+    if [ "${OFFGRID:-0}" = 1 ]; then
+      speed=$(awk -F' *= *' '/^speed_mps/{print $2 * 0.973}' "$d/sim.toml")
+      set_key "$d/sim.toml" motion speed_mps "$speed"
+    fi
+    "$bin" simulate "$worldyaml" --route "$world/route.txt" --config "$d/sim.toml" \
       -o "$d/sim" > /dev/null 2> "$d/sim.log" || { cat "$d/sim.log" >&2; exit 1; }
     # shellcheck disable=SC2086
     "$bin" map "$d/sim/log.clf.gz" -o "$d/map" -q --seed "$seed" --no-check ${FLAGS:-}
     "$bin" eval trajectory --json "$d/map/trajectory.tum" "$d/sim/truth.tum" > "$d/ate.json"
-    "$bin" eval map --json "$d/map/map.yaml" "$world/world.yaml" > "$d/f1.json"
+    "$bin" eval map --json "$d/map/map.yaml" "$worldyaml" > "$d/f1.json"
     python3 - "$laser" "$seed" "$d/ate.json" "$d/f1.json" <<'PY'
 import json, sys
 laser, seed, ate, f1 = sys.argv[1:]
