@@ -58,15 +58,18 @@ PY
 worldyaml="$world/world.yaml"
 if [ "${OFFGRID:-0}" = 1 ]; then
   mkdir -p "$work/world"
-  image=$(awk '/^image:/{print $2}' "$world/world.yaml")
-  ln -s "$(cd "$world" && pwd)/$image" "$work/world/$image"
   python3 - "$world/world.yaml" "$work/world/world.yaml" <<'PY'
-import re, sys
-text = open(sys.argv[1]).read()
+import os, re, sys
+src, dst = sys.argv[1:]
+text = open(src).read()
 def moved(m):
     x, y, t = (float(v) for v in m.group(1).split(","))
     return f"origin: [{x - 0.0123}, {y + 0.0129}, {t}]"
-open(sys.argv[2], "w").write(re.sub(r"origin: \[([^\]]*)\]", moved, text))
+text = re.sub(r"origin: \[([^\]]*)\]", moved, text)
+# The image where the original names it (relative to the original's directory).
+here = os.path.dirname(os.path.abspath(src))
+text = re.sub(r"^image: *(\S+)", lambda m: "image: " + os.path.normpath(os.path.join(here, m.group(1))), text, flags=re.M)
+open(dst, "w").write(text)
 PY
   worldyaml="$work/world/world.yaml"
 fi
