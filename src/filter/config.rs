@@ -33,7 +33,7 @@ pub struct MapperConfig {
     /// Each scan is mapped with every n-th beam only, n the largest that keeps those beams
     /// at most this far apart, degrees ([`LaserGeometry::stride_for_spacing`]): a laser
     /// with 1,081 beams over 180° is mapped with 181, one per degree, as if it were the
-    /// 1° laser the filter's constants are measured with (GMapping's, and the real logs').
+    /// 1° laser the filter's constants are measured with (GMapping's, Intel's and ACES's).
     /// Lasers with beams this far apart or more are mapped as they are. 0 maps every beam.
     /// Why: neighbouring beams much closer than a degree do not measure independently,
     /// and mapped one by one they sharpen the weights and bias the maps (README, "Known
