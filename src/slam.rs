@@ -310,7 +310,7 @@ pub fn check_trajectory(
     map_resolution_m: f64,
 ) -> Result<(TiledGrid, CheckReport), SlamError> {
     // The beams a mapping run would have used (`min_beam_spacing_deg`).
-    let decimated = decimated_scans(scans, cfg.min_beam_spacing_deg.to_radians());
+    let decimated = decimated_scans(scans, cfg.min_beam_spacing_rad());
     let scans = decimated.as_deref().unwrap_or(scans);
     let map = render_map(
         scans,
@@ -370,7 +370,7 @@ pub fn map_log_cancellable(
     progress: &mut dyn FnMut(usize),
     cancel: &AtomicBool,
 ) -> Result<SlamOutput, SlamError> {
-    let spacing_rad = cfg.min_beam_spacing_deg.to_radians();
+    let spacing_rad = cfg.min_beam_spacing_rad();
     match scans {
         Scans::Memory(s) => match decimated_scans(s, spacing_rad) {
             Some(kept) => map_passes(

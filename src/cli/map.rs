@@ -113,11 +113,21 @@ struct RunStats<'a> {
 /// many beams per degree").
 const DENSE_LASER_INCREMENT_RAD: f64 = 0.3 * std::f64::consts::PI / 180.0;
 
+/// The stride `min_beam_spacing_deg` gives the log's densest laser, and that laser's
+/// angle increment, radians.
+fn finest_beam_stride(stats: &LogStats, cfg: &MapperConfig) -> Option<(usize, f64)> {
+    let increment = stats.finest_beam_increment_rad?;
+    Some((
+        beam_stride(increment, cfg.min_beam_spacing_rad()),
+        increment,
+    ))
+}
+
 /// The warning for a log whose laser is that dense and a run that maps its beams that
 /// close (`--min-beam-spacing` turned down) and inserts every one.
 fn dense_laser_warning(stats: &LogStats, cfg: &MapperConfig) -> Option<String> {
-    let increment = stats.finest_beam_increment_rad?;
-    let mapped = increment * beam_stride(increment, cfg.min_beam_spacing_deg.to_radians()) as f64;
+    let (stride, increment) = finest_beam_stride(stats, cfg)?;
+    let mapped = increment * stride as f64;
     (mapped < DENSE_LASER_INCREMENT_RAD && cfg.insert_beam_spacing_cells == 0.0).then(|| {
         format!(
             "warning: the laser's beams are {:.2} deg apart and --min-beam-spacing {} maps \
@@ -195,7 +205,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
     if let ScanLog::Memory(scans) = &mut log.scans {
         // Here and in place, so that a dense laser's log is not held twice
         // (`map_log_cancellable` decimates a copy).
-        decimate_scans(scans, cfg.min_beam_spacing_deg.to_radians());
+        decimate_scans(scans, cfg.min_beam_spacing_rad());
     }
     if let Some(NoReturnMarker {
         range_m, readings, ..
@@ -279,10 +289,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
             .count(),
         odometry_glitches: output.odometry_glitches,
         map_rotation_deg: output.frame_rotation_rad.to_degrees(),
-        beam_stride: log
-            .stats
-            .finest_beam_increment_rad
-            .map_or(1, |i| beam_stride(i, cfg.min_beam_spacing_deg.to_radians())),
+        beam_stride: finest_beam_stride(&log.stats, &cfg).map_or(1, |(stride, _)| stride),
         blind_scans: output
             .stats
             .iter()

@@ -169,6 +169,11 @@ impl MapperConfig {
         self.insert_beam_spacing_cells * self.resolution_m
     }
 
+    /// [`MapperConfig::min_beam_spacing_deg`] in radians.
+    pub fn min_beam_spacing_rad(&self) -> f64 {
+        self.min_beam_spacing_deg.to_radians()
+    }
+
     /// [`MapperConfig::scan_memory_mib`] in bytes.
     pub fn scan_memory_bytes(&self) -> u64 {
         (self.scan_memory_mib * 1024.0 * 1024.0) as u64

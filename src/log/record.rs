@@ -91,12 +91,9 @@ pub fn beam_stride(increment_rad: f64, spacing_rad: f64) -> usize {
     }
     // The tolerance keeps 1,081 beams over 180° (1/6° apart, in floating point a hair
     // over) at exactly 6.
-    let n = (spacing_rad / step * (1.0 + 1e-9)).floor();
-    if n >= 1.0 {
-        n.min(u32::MAX as f64) as usize
-    } else {
-        1
-    }
+    // `as` saturates: a spacing far beyond the increment gives usize::MAX, every scan
+    // then keeps its first beam only.
+    ((spacing_rad / step * (1.0 + 1e-9)).floor() as usize).max(1)
 }
 
 /// One laser scan with the odometry at its time.
