@@ -209,6 +209,10 @@ pub struct BnbMatch {
     pub score: f64,
     /// Search nodes whose bound or score was evaluated.
     pub nodes_visited: u64,
+    /// True when the pose lies on the window's boundary (its outermost translation in x or
+    /// y, or its outermost heading): the score may still rise beyond it, so the best pose
+    /// of a larger window may lie outside.
+    pub on_edge: bool,
 }
 
 /// The discretised window: headings and, per heading, the scan's points in patch cells.
@@ -329,6 +333,13 @@ impl Discretised {
         sum as f64 / (f64::from(LEVEL_SCALE) * pts.len() as f64)
     }
 
+    /// See [`BnbMatch::on_edge`].
+    fn on_edge(&self, a: usize, dx: i64, dy: i64) -> bool {
+        let k = a as i64 - self.angular_steps;
+        (self.linear_cells > 0 && (dx.abs() >= self.linear_cells || dy.abs() >= self.linear_cells))
+            || (self.angular_steps > 0 && k.abs() >= self.angular_steps)
+    }
+
     fn pose(&self, a: usize, dx: i64, dy: i64) -> Pose2 {
         let k = a as i64 - self.angular_steps;
         Pose2::new(
@@ -422,13 +433,13 @@ fn search(
         }
     }
     sort_by_bound(&mut roots);
-    let mut best: Option<(f64, Pose2)> = None;
+    let mut best: Option<(f64, Pose2, bool)> = None;
     // Depth-first: a stack whose top is the most promising child.
     let mut stack: Vec<Node> = roots.into_iter().rev().collect();
     let mut children = Vec::with_capacity(4);
     while let Some(n) = stack.pop() {
         let beaten = match best {
-            Some((s, _)) => n.bound <= s,
+            Some((s, _, _)) => n.bound <= s,
             None => n.bound < min_score,
         };
         if beaten {
@@ -442,7 +453,7 @@ fn search(
                     continue;
                 }
             }
-            best = Some((n.bound, pose));
+            best = Some((n.bound, pose, d.on_edge(n.a, n.dx, n.dy)));
             continue;
         }
         let h = n.h - 1;
@@ -466,10 +477,11 @@ fn search(
         sort_by_bound(&mut children);
         stack.extend(children.iter().rev());
     }
-    best.map(|(score, pose)| BnbMatch {
+    best.map(|(score, pose, on_edge)| BnbMatch {
         pose,
         score,
         nodes_visited: visited,
+        on_edge,
     })
 }
 
@@ -497,22 +509,23 @@ pub fn exhaustive_search(
     let d = Discretised::new(grids, points_robot, center, window)?;
     let w = d.linear_cells;
     let mut visited = 0u64;
-    let mut best: Option<(f64, Pose2)> = None;
+    let mut best: Option<(f64, Pose2, bool)> = None;
     for a in 0..d.cells.len() {
         for dx in -w..=w {
             for dy in -w..=w {
                 let score = d.mean(&grids.levels[0], a, dx, dy);
                 visited += 1;
-                if score >= min_score && best.is_none_or(|(s, _)| score > s) {
-                    best = Some((score, d.pose(a, dx, dy)));
+                if score >= min_score && best.is_none_or(|(s, _, _)| score > s) {
+                    best = Some((score, d.pose(a, dx, dy), d.on_edge(a, dx, dy)));
                 }
             }
         }
     }
-    best.map(|(score, pose)| BnbMatch {
+    best.map(|(score, pose, on_edge)| BnbMatch {
         pose,
         score,
         nodes_visited: visited,
+        on_edge,
     })
 }
 

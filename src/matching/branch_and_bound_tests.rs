@@ -145,6 +145,77 @@ fn scan_at_random_known_offsets_is_recovered_within_a_cell_and_an_angular_step()
     }
 }
 
+/// A 8 m × 8 m patch at 0.1 m centred at the origin whose value falls off linearly with
+/// the distance from `peak` (0 at 6 m): the best pose is the one nearest to putting the
+/// points on it.
+fn cone_patch(peak: (f64, f64)) -> ScorePatch {
+    let (w, h) = (80usize, 80usize);
+    let mut patch = ScorePatch {
+        origin_x_m: -4.0,
+        origin_y_m: -4.0,
+        resolution_m: 0.1,
+        width: w,
+        height: h,
+        values: vec![0.0; w * h],
+    };
+    for r in 0..h {
+        for c in 0..w {
+            let (x, y) = (-4.0 + (c as f64 + 0.5) * 0.1, -4.0 + (r as f64 + 0.5) * 0.1);
+            let d = (x - peak.0).hypot(y - peak.1);
+            patch.values[r * w + c] = (1.0 - d / 6.0).max(0.0) as f32;
+        }
+    }
+    patch
+}
+
+#[test]
+fn a_match_the_window_cuts_off_is_on_its_edge_and_one_inside_is_not() {
+    let both = |patch: &ScorePatch, points: &[[f32; 2]], window: &SearchWindow| {
+        let grids = PrecomputedGrids::new(patch, 3);
+        let fast = branch_and_bound(&grids, points, Pose2::IDENTITY, window, 0.0).unwrap();
+        let slow = exhaustive_search(&grids, points, Pose2::IDENTITY, window, 0.0).unwrap();
+        assert_eq!(fast.on_edge, slow.on_edge, "{fast:?} against {slow:?}");
+        fast
+    };
+    let point = [[0.0f32, 0.0]];
+    let fixed = |linear_m| SearchWindow {
+        linear_m,
+        angular_rad: 0.0,
+    };
+    // The peak 0.3 m away, inside a 0.5 m window: found there (within a cell), not on
+    // the edge.
+    let m = both(&cone_patch((0.3, -0.2)), &point, &fixed(0.5));
+    assert!(
+        (m.pose.x - 0.3).abs() < 0.11 && (m.pose.y + 0.2).abs() < 0.11,
+        "{m:?}"
+    );
+    assert!(!m.on_edge, "{m:?}");
+    // 1.5 m away: the window holds only the poses on the way to it, and the best is on
+    // its edge.
+    let m = both(&cone_patch((1.5, 0.0)), &point, &fixed(0.5));
+    assert!(m.on_edge && (m.pose.x - 0.5).abs() < 1e-9, "{m:?}");
+    // A point 2 m ahead and the peak 2 m to the left: reached by turning 90 degrees, the
+    // window turns 30; its best heading is its outermost.
+    let m = both(
+        &cone_patch((0.0, 2.0)),
+        &[[2.0, 0.0]],
+        &SearchWindow {
+            linear_m: 0.0,
+            angular_rad: 30f64.to_radians(),
+        },
+    );
+    assert!(m.on_edge && m.pose.theta > 25f64.to_radians(), "{m:?}");
+    let m = both(
+        &cone_patch((2.0f64 * 0.2f64.cos(), 2.0 * 0.2f64.sin())),
+        &[[2.0, 0.0]],
+        &SearchWindow {
+            linear_m: 0.0,
+            angular_rad: 30f64.to_radians(),
+        },
+    );
+    assert!(!m.on_edge && (m.pose.theta - 0.2).abs() < 0.06, "{m:?}");
+}
+
 #[test]
 fn branch_and_bound_equals_exhaustive_search_on_small_random_cases() {
     let mut rng = Pcg64Mcg::seed_from_u64(7);
