@@ -492,11 +492,52 @@ fn reversals_that_end_standing_map_once_skipped_scans_share_the_correction_by_mo
     assert!(ate < 0.045, "ATE {ate} m");
 }
 
+/// A right wide match refused at its own scan for too little gain (0.19 where 0.2 is
+/// asked) is taken at the next processed scan, where it gains again on the map it was
+/// refused on, and the refused scan's pose moves with it (README, "A refused match looked
+/// at again"). Measured, ATE with the second look / decided at its own scan only: fault
+/// world simulator seed 4 0.023 / 0.117 m, seed 8 0.035 / 0.145 m; the reversals that end
+/// standing, simulator seed 4, 0.031 / 0.541 m.
+#[test]
+fn a_wide_match_refused_for_its_gain_is_taken_when_the_next_scan_gains_again() {
+    let reversals = resimulated("faults", |cfg| {
+        cfg.seed = 4;
+        cfg.faults = gridslam::sim::FaultsConfig {
+            reverse: gridslam::sim::FaultRate {
+                per_100m: 20.0,
+                size: [0.6, 1.0],
+            },
+            reverse_pause_s: 2.0,
+            ..Default::default()
+        };
+    });
+    let cases = [
+        ("faults, simulator seed 4", faults_with_sim_seed(4)),
+        ("faults, simulator seed 8", faults_with_sim_seed(8)),
+        ("reversals ending standing, simulator seed 4", reversals),
+    ];
+    for (name, b) in &cases {
+        let mut cfg = MapperConfig::default();
+        let (out, looked) = map_bundled(b, &cfg);
+        let second_looks = out.stats.iter().filter(|s| s.wide.look >= 2).count();
+        cfg.wide.looks = 1;
+        let (_, once) = map_bundled(b, &cfg);
+        eprintln!(
+            "{name}: ATE {looked:.4} m with the second look ({second_looks} taken), {once:.4} m \
+             decided at once"
+        );
+        assert!(second_looks >= 1, "{name}");
+        assert!(looked < 0.05, "{name}: ATE {looked} m");
+        assert!(once > 0.1, "{name}: {once} m decided at once");
+    }
+}
+
 /// The map check of `cfg` on a bundled log: (ATE, the check's report).
 #[test]
 fn a_lone_look_alike_closure_after_odometry_faults_does_not_bend_the_map() {
     // Simulator seed 4 of the fault log (README, "Lone closures"): the filter alone maps
-    // it (ATE 0.117 m, the start and the end within 5 cm of the truth). The back end finds
+    // it (ATE 0.023 m since a refused wide match gets a second look, 0.117 m before; the
+    // start and the end within 5 cm of the truth). The back end finds
     // one closure, scan 1546 into the start's submap, a look-alike match (score 0.61) that
     // is 21 standard deviations off the filter's poses; the six loosened jumps of the
     // faults let the chain take it, and the map bends by a metre (measured: 0.394 m).

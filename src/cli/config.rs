@@ -187,6 +187,10 @@ pub struct FilterFlags {
     /// many median absolute deviations of the recent agreements (default 6).
     #[arg(long, value_name = "MADS")]
     pub wide_probe_gain: Option<f64>,
+    /// Wide search: processed scans a refused match with no rival is weighed over, its
+    /// gains summed, in [1, 10] (default 2; 1 decides at its own scan only).
+    #[arg(long, value_name = "SCANS")]
+    pub wide_looks: Option<usize>,
     /// Do not refine every scan's pose against the final map (GMapping's behaviour).
     #[arg(long)]
     pub no_refine: bool,
@@ -696,6 +700,7 @@ impl FilterFlags {
         set!(self.wide_ambiguity_radius, cfg.wide.ambiguity_radius_m);
         set!(self.wide_history, cfg.wide.history);
         set!(self.wide_probe_gain, cfg.wide.probe_gain_mads);
+        set!(self.wide_looks, cfg.wide.looks);
         if self.no_wide_probe {
             cfg.wide.probe_failures = false;
         }

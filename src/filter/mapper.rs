@@ -490,7 +490,8 @@ impl Mapper {
         // other particle as a correction.
         let best_index = self.best_index();
         let best = &self.particles[best_index];
-        let best_prediction = best.last_processed_pose().compose(step_since);
+        let best_prev = best.last_processed_pose();
+        let best_prediction = best_prev.compose(step_since);
         let mut wide = self.wide.run(
             &cfg.wide,
             &cfg.matcher,
@@ -524,6 +525,16 @@ impl Mapper {
                 let p = &mut self.particles[i];
                 p.pose = p.pose.compose(c);
                 steps[i] = step_since.compose(c);
+                // A match taken at a later look was already where the robot was at the
+                // scan before: that pose moves with it, by the same offset from the
+                // best particle's; the step is then the one from there to the corrected
+                // prediction.
+                if let Some(q) = wide.refused_pose {
+                    let old = p.last_processed_pose();
+                    let prev = old.compose(best_prev.between(q));
+                    p.trajectory = p.trajectory.with_last_pose(prev);
+                    steps[i] = prev.between(old.compose(step_since).compose(c));
+                }
             }
         }
         let seed = cfg.seed;

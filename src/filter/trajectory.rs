@@ -50,6 +50,22 @@ impl Trajectory {
         }
     }
 
+    /// This trajectory with its newest pose replaced by `pose` (same scan index; the
+    /// older poses shared). The empty trajectory stays empty.
+    pub fn with_last_pose(&self, pose: Pose2) -> Trajectory {
+        match &self.head {
+            Some(n) => Trajectory {
+                head: Some(Arc::new(Node {
+                    pose,
+                    scan_index: n.scan_index,
+                    parent: n.parent.clone(),
+                })),
+                len: self.len,
+            },
+            None => self.clone(),
+        }
+    }
+
     /// Number of poses.
     pub fn len(&self) -> usize {
         self.len

@@ -105,6 +105,11 @@ pub struct WideSearchConfig {
     /// many times the median absolute deviation of the recent agreements (instead of
     /// `min_gain`).
     pub probe_gain_mads: f64,
+    /// Processed scans a refused match may be looked at over, 1 to 10 (1: decided at its
+    /// own scan only). A match with no rival that beats the local one but not by enough
+    /// is looked at again at the next processed scan, on the map it was refused on: its
+    /// gains add up, and it is taken once their sum reaches the gain asked of one scan.
+    pub looks: usize,
 }
 
 impl Default for WideSearchConfig {
@@ -124,6 +129,7 @@ impl Default for WideSearchConfig {
             ambiguity_radius_m: 0.5,
             probe_failures: true,
             probe_gain_mads: 6.0,
+            looks: 2,
         }
     }
 }
@@ -149,6 +155,9 @@ impl WideSearchConfig {
         check("ambiguity_ratio", self.ambiguity_ratio, 0.0, 1.0)?;
         check("ambiguity_radius_m", self.ambiguity_radius_m, 0.0, 20.0)?;
         check("probe_gain_mads", self.probe_gain_mads, 0.0, 1000.0)?;
+        if self.looks == 0 || self.looks > 10 {
+            return Err(format!("looks is {}, must lie in [1, 10]", self.looks));
+        }
         if self.history == 0 || self.history > 10_000 {
             return Err(format!(
                 "history is {}, must lie in [1, 10000]",
@@ -220,12 +229,42 @@ pub struct WideOutcome {
     /// 3σ of it: the correction is then held to `trigger_ratio` of the recent median, not
     /// `accept_ratio`.
     pub explained: bool,
+    /// Which look at a refused match this outcome is: 0 for a match found at this scan,
+    /// 2 (or more) for one refused at an earlier scan and looked at again here (see
+    /// `looks`); its correction and wide agreement are then the second look's.
+    pub look: usize,
+    /// The gains of a match looked at again, summed over its looks so far.
+    pub looks_gain: Option<f64>,
+    /// Where a match taken at a later look put the robot at the previous processed scan
+    /// (world frame): the particles that take the correction move their pose there too.
+    pub refused_pose: Option<Pose2>,
 }
 
-/// The wide search's state over a run: the recent agreements the trigger compares with.
+/// A match refused at an earlier scan, to be looked at again (see
+/// [`WideSearchConfig::looks`]).
+#[derive(Debug, Clone)]
+struct Refused {
+    /// Where the match put the robot at its scan.
+    pose: Pose2,
+    /// Its gains over the local match so far, summed.
+    gain: f64,
+    /// The gain its looks must add up to: the one its own scan asked for.
+    needed_gain: f64,
+    /// Looks taken so far.
+    looks: usize,
+    explained: bool,
+    /// The best particle's map and field at the scan it was refused at (shared tiles:
+    /// nothing is copied until that particle writes them).
+    grid: TiledGrid,
+    field: LikelihoodField,
+}
+
+/// The wide search's state over a run: the recent agreements the trigger compares with,
+/// and a refused match waiting for its next look.
 #[derive(Debug, Clone, Default)]
 pub struct WideSearch {
     recent: VecDeque<f64>,
+    refused: Option<Refused>,
 }
 
 impl WideSearch {
@@ -273,6 +312,24 @@ impl WideSearch {
         self.recent.push_back(local_agreement);
         if self.recent.len() > cfg.history {
             self.recent.pop_front();
+        }
+        if let Some(r) = self.refused.take() {
+            if let Some(taken) = self.look_again(
+                cfg,
+                matcher,
+                r,
+                predicted,
+                local.pose,
+                step,
+                hits,
+                matched_beams,
+                median,
+            ) {
+                let mut taken = taken;
+                taken.local_agreement = local_agreement;
+                taken.local_overlap = local_overlap;
+                return taken;
+            }
         }
         if let Some((m, probe_gain)) = probe {
             out.probe_found = odometry_failures(predicted, step).any(|start| {
@@ -371,8 +428,98 @@ impl WideSearch {
             if let Some(last) = self.recent.back_mut() {
                 *last = wide_agreement;
             }
+        } else if cfg.looks > 1
+            && !m.on_edge
+            && rival.is_none()
+            && !matcher.is_blind(wide.score, matched_beams)
+            && wide_agreement > local_agreement
+            && wide_overlap >= 0.5 * local_overlap
+        {
+            // Unique and better than the local match, but not by enough: one scan's
+            // evidence. The next scan's is independent of it (other beams, another
+            // pose), so it is weighed again then, on this map. Not a match on the
+            // window's edge: the best pose may lie beyond it, and this one only the
+            // nearest to it (the plain corridor loop, 7 m off its corridor's length,
+            // found a look-alike 2.5 m back, at the edge of a 2 m window, whose gain
+            // over a local match that far off added up over two looks).
+            self.refused = Some(Refused {
+                pose: wide.pose,
+                gain: wide_agreement - local_agreement,
+                needed_gain: gain,
+                looks: 1,
+                explained: out.explained,
+                grid: grid.clone(),
+                field: field.clone(),
+            });
         }
         out
+    }
+
+    /// The next look at a refused match `r`: its pose moved by this scan's odometry `step`
+    /// and climbed on the map `r` was refused on, against `local`, this scan's local match
+    /// on the current map, both weighed on that map. The current map holds the last scan
+    /// inserted where the filter put it: if that was wrong, the climb from `predicted`
+    /// follows it (on `maps/faults` simulated with other seeds, a climb from the
+    /// prediction on the map before ended at the refused match, and on the current map
+    /// 0.5 m away, where the filter stayed). The match is taken, as a correction of
+    /// `predicted`, when it beats the local one again, and the gains of its looks add up
+    /// to the gain its own scan asked for: evidence summed over scans against one
+    /// threshold, as in a sequential test (Wald, "Sequential tests of statistical
+    /// hypotheses", 1945). It must also fit as this log's scans usually do
+    /// (`accept_ratio` of the median) even where the odometry's failure explains it: the
+    /// two relaxations do not add up (on the plain corridor loop an explained look-alike
+    /// at 0.8 of the median, 2.9 m from a local match 7 m off, added up to the gain and
+    /// folded the map). While
+    /// it keeps gaining but has not reached that, it waits for another look, up to
+    /// `looks`; a look where it does not gain drops it.
+    #[allow(clippy::too_many_arguments)]
+    fn look_again(
+        &mut self,
+        cfg: &WideSearchConfig,
+        matcher: &MatcherConfig,
+        r: Refused,
+        predicted: Pose2,
+        local: Pose2,
+        step: Pose2,
+        hits: &[[f32; 2]],
+        matched_beams: usize,
+        median: Option<f64>,
+    ) -> Option<WideOutcome> {
+        let hypothesis = hill_climb(&r.field, r.pose.compose(step), hits, matcher);
+        let (a, o) = agreement(&r.field, &r.grid, hypothesis.pose, hits);
+        let (a_local, o_local) = agreement(&r.field, &r.grid, local, hits);
+        let gain = r.gain + (a - a_local);
+        let fits = a > a_local
+            && o >= 0.5 * o_local
+            && !matcher.is_blind(hypothesis.score, matched_beams)
+            && a >= cfg.accept_ratio * median.unwrap_or(a);
+        let looks = r.looks + 1;
+        if fits && gain >= r.needed_gain {
+            if let Some(last) = self.recent.back_mut() {
+                *last = a;
+            }
+            return Some(WideOutcome {
+                ran: true,
+                applied: true,
+                correction: Some(predicted.between(hypothesis.pose)),
+                wide_agreement: Some(a),
+                wide_overlap: Some(o),
+                explained: r.explained,
+                look: looks,
+                looks_gain: Some(gain),
+                refused_pose: Some(r.pose),
+                ..Default::default()
+            });
+        }
+        if fits && looks < cfg.looks {
+            self.refused = Some(Refused {
+                pose: hypothesis.pose,
+                gain,
+                looks,
+                ..r
+            });
+        }
+        None
     }
 }
 
@@ -548,6 +695,7 @@ mod tests {
         let run = |step: Pose2| {
             let mut search = WideSearch {
                 recent: std::iter::repeat_n(wide / 0.9, cfg.history).collect(),
+                refused: None,
             };
             search.run(
                 &cfg,
@@ -576,6 +724,105 @@ mod tests {
             unexplained.ran && !unexplained.explained && !unexplained.applied,
             "{unexplained:?}"
         );
+    }
+
+    #[test]
+    fn a_match_refused_for_its_gain_is_taken_when_the_next_scan_gains_again() {
+        let (grid, hits) = observed_room();
+        let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
+        // The robot stands at the origin for two scans; the odometry jumped 1.2 m and
+        // 0.3 rad before the first (beyond the hill climb's reach), and logs no motion to
+        // the second.
+        let predicted = Pose2::new(0.85, 0.85, 0.3);
+        let first = search_once(&field, &grid, predicted, &hits);
+        let (local, wide) = (first.local_agreement, first.wide_agreement.unwrap());
+        assert!(wide > local + 0.1, "{first:?}");
+        // A log whose usual agreement the match reaches, and that asks a little more gain
+        // than this one scan shows.
+        let run_two = |looks: usize| {
+            let cfg = WideSearchConfig {
+                min_gain: wide - local + 0.01,
+                looks,
+                ..Default::default()
+            };
+            let mut search = WideSearch {
+                recent: std::iter::repeat_n(wide, cfg.history).collect(),
+                refused: None,
+            };
+            let mut go = |predicted: Pose2| {
+                search.run(
+                    &cfg,
+                    &MatcherConfig::default(),
+                    &MotionModelConfig::default(),
+                    &field,
+                    &grid,
+                    predicted,
+                    Pose2::IDENTITY,
+                    &hits,
+                    hits.len(),
+                    0.0,
+                )
+            };
+            let a = go(predicted);
+            // The filter kept its local match: the second prediction is that, not moved.
+            let local_pose = hill_climb(&field, predicted, &hits, &MatcherConfig::default()).pose;
+            let b = go(local_pose);
+            (a, b, local_pose)
+        };
+        let (a, b, local_pose) = run_two(2);
+        assert!(a.ran && !a.applied && a.look == 0, "{a:?}");
+        assert!(b.applied && b.look == 2, "{b:?}");
+        assert!(b.looks_gain.unwrap() >= wide - local + 0.01, "{b:?}");
+        let found = local_pose.compose(b.correction.unwrap());
+        assert!(
+            found.translation_norm() < 0.03 && found.theta.abs() < 0.02,
+            "{found:?}"
+        );
+        let earlier = b.refused_pose.unwrap();
+        assert!(earlier.translation_norm() < 0.03, "{earlier:?}");
+        // Decided at its own scan only, the match is lost, and the next scan (whose local
+        // match is as poor) searches afresh and is refused the same way.
+        let (a, b, _) = run_two(1);
+        assert!(!a.applied && !b.applied && b.look == 0, "{a:?} {b:?}");
+    }
+
+    #[test]
+    fn a_look_where_the_refused_match_does_not_gain_drops_it() {
+        let (grid, hits) = observed_room();
+        let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
+        let predicted = Pose2::new(0.85, 0.85, 0.3);
+        let first = search_once(&field, &grid, predicted, &hits);
+        let (local, wide) = (first.local_agreement, first.wide_agreement.unwrap());
+        assert!(wide > local + 0.1, "{first:?}");
+        let cfg = WideSearchConfig {
+            min_gain: wide - local + 0.01,
+            looks: 3,
+            ..Default::default()
+        };
+        let mut search = WideSearch {
+            recent: std::iter::repeat_n(wide, cfg.history).collect(),
+            refused: None,
+        };
+        let mut go = |predicted: Pose2, step: Pose2| {
+            search.run(
+                &cfg,
+                &MatcherConfig::default(),
+                &MotionModelConfig::default(),
+                &field,
+                &grid,
+                predicted,
+                step,
+                &hits,
+                hits.len(),
+                0.0,
+            )
+        };
+        assert!(!go(predicted, Pose2::IDENTITY).applied);
+        // The scan was right after all: the filter's pose is the truth at the next scan,
+        // and the refused match, moved by the odometry's step back, is where it was not.
+        let b = go(Pose2::IDENTITY, Pose2::new(0.85, 0.85, 0.3).inverse());
+        assert!(!b.applied && b.look == 0, "{b:?}");
+        assert!(search.refused.is_none());
     }
 
     /// A plain corridor 2 m wide and 30 m long, observed from the origin; the scan sees
