@@ -438,10 +438,8 @@ impl WideSearch {
             // Unique and better than the local match, but not by enough: one scan's
             // evidence. The next scan's is independent of it (other beams, another
             // pose), so it is weighed again then, on this map. Not a match on the
-            // window's edge: the best pose may lie beyond it, and this one only the
-            // nearest to it (the plain corridor loop, 7 m off its corridor's length,
-            // found a look-alike 2.5 m back, at the edge of a 2 m window, whose gain
-            // over a local match that far off added up over two looks).
+            // window's edge: the best pose may lie beyond it, and this one be only the
+            // nearest the window holds.
             self.refused = Some(Refused {
                 pose: wide.pose,
                 gain: wide_agreement - local_agreement,
