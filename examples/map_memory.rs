@@ -61,7 +61,7 @@ fn split(mapper: &Mapper, scans: &[Scan]) -> Split {
     }
     s.scans = scans
         .iter()
-        .map(|scan| (std::mem::size_of::<Scan>() + scan.ranges.len() * 8) as u64)
+        .map(|scan| (std::mem::size_of::<Scan>() + scan.ranges.heap_bytes()) as u64)
         .sum();
     s
 }

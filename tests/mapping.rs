@@ -766,7 +766,7 @@ fn hall_log_is_remade_by_its_sim_toml_and_renders_the_hall_at_its_true_poses() {
     let longest = b
         .scans
         .iter()
-        .flat_map(|s| s.ranges.iter().copied())
+        .flat_map(|s| s.ranges.iter())
         .filter(|&r| r < 81.0)
         .fold(0.0, f64::max);
     assert!(
@@ -1153,7 +1153,7 @@ fn a_laser_that_drops_out_for_eight_metres_is_bridged_on_the_odometry() {
             .any(|r| r.contains(&k))
         {
             let no_echo = s.geometry.max_range_m;
-            s.ranges.iter_mut().for_each(|r| *r = no_echo);
+            s.ranges = vec![no_echo; s.ranges.len()].into();
         }
     }
     let cfg = MapperConfig::default();

@@ -292,7 +292,7 @@ fn scan_with(
     )
         .prop_map(
             move |(ranges, laser_offset, odometry, (t, lt), host)| Scan {
-                ranges,
+                ranges: ranges.into(),
                 geometry,
                 laser_offset,
                 odometry,
@@ -373,7 +373,7 @@ fn same_range(a: f64, b: f64) -> bool {
 fn assert_same_scan(want: &Scan, got: &Scan, offset_tol: f64) -> Result<(), TestCaseError> {
     prop_assert_eq!(got.source, want.source);
     prop_assert_eq!(got.ranges.len(), want.ranges.len());
-    for (i, (&a, &b)) in want.ranges.iter().zip(&got.ranges).enumerate() {
+    for (i, (a, b)) in want.ranges.iter().zip(&got.ranges).enumerate() {
         prop_assert!(same_range(a, b), "range {}: wrote {}, read {}", i, a, b);
         prop_assert_eq!(want.is_return(a), got.is_return(b));
     }

@@ -120,7 +120,10 @@ fn odometry_topic_and_lz4_chunks_read_like_tf_and_bz2() {
     assert_eq!(from_odom.len(), from_tf.len());
     for (a, b) in from_odom.iter().zip(&from_tf) {
         // 180 beams at base_link against the same beams padded to 270 and mounted.
-        assert_eq!(a.ranges[..], b.ranges[45..225]);
+        assert_eq!(
+            a.ranges,
+            b.ranges.iter().skip(45).take(180).collect::<Vec<f64>>()
+        );
         assert_eq!(a.laser_offset, Pose2::IDENTITY);
         assert!(close(a.odometry, b.odometry, 1e-12));
         assert!((a.geometry.start_angle_rad - (-90f64).to_radians()).abs() < 1e-15);
@@ -436,7 +439,7 @@ fn laser_scan_semantics_no_returns_and_negative_increment() {
         read_log(&path, &ReaderOptions::default(), &BagOptions::default()).unwrap();
     let s = &scans[0];
     // 1.0 is a hit; 0.2 (below range_min), NaN, inf and 12 (beyond range_max) never are.
-    let hits: Vec<bool> = s.ranges.iter().map(|&r| s.is_return(r)).collect();
+    let hits: Vec<bool> = s.ranges.iter().map(|r| s.is_return(r)).collect();
     assert_eq!(hits, vec![true, false, false, false, false]);
     assert_eq!(stats.bag.as_ref().unwrap().readings_below_range_min, 1);
     // Negative increment: beam 1 points at -1.5 rad (an upside-down mount sweeps clockwise).

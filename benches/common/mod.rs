@@ -100,7 +100,7 @@ pub fn pick_scan(log: &SimOutput) -> usize {
     let in_band = |s: &Scan| {
         s.ranges
             .iter()
-            .filter(|&&r| s.is_return(r) && (1.0..=BENCH_USABLE_RANGE_M).contains(&r))
+            .filter(|&r| s.is_return(r) && (1.0..=BENCH_USABLE_RANGE_M).contains(&r))
             .count()
     };
     (1..log.scans.len())
@@ -113,12 +113,7 @@ pub fn pick_scan(log: &SimOutput) -> usize {
 /// against the input.
 pub fn describe_scan(log: &SimOutput, k: usize) -> String {
     let s = &log.scans[k];
-    let returns: Vec<f64> = s
-        .ranges
-        .iter()
-        .copied()
-        .filter(|&r| s.is_return(r))
-        .collect();
+    let returns: Vec<f64> = s.ranges.iter().filter(|&r| s.is_return(r)).collect();
     let (lo, hi) = returns
         .iter()
         .fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));

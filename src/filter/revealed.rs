@@ -234,7 +234,7 @@ mod tests {
                 angle_increment_rad: std::f64::consts::TAU / 360.0,
                 max_range_m: 30.0,
             },
-            ranges: vec![2.0; 360],
+            ranges: vec![2.0; 360].into(),
             ..back.clone()
         };
         assert!(seen_from_last_position(&ring(0.0), &full, last, pose, 0.5).is_none());

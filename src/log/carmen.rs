@@ -419,7 +419,7 @@ fn make_scan(
     line: u64,
 ) -> Scan {
     Scan {
-        ranges,
+        ranges: ranges.into(),
         geometry,
         laser_offset,
         odometry,
@@ -433,7 +433,7 @@ fn make_scan(
 
 fn empty_scan() -> Scan {
     Scan {
-        ranges: Vec::new(),
+        ranges: Vec::new().into(),
         geometry: LaserGeometry::for_old_format(0, 0.0),
         laser_offset: Pose2::IDENTITY,
         odometry: Pose2::IDENTITY,

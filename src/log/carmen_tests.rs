@@ -94,7 +94,9 @@ fn flaser_gives_scan_with_old_geometry_odometry_and_both_timestamps() {
     let s = &s[0];
     assert_eq!(s.source, ScanSource::Flaser);
     assert_eq!(s.ranges.len(), 180);
-    assert_eq!(s.ranges[4], 1.04);
+    assert_eq!(s.ranges.get(4), 1.04);
+    // Printed to the centimetre: held as counts, a quarter of the bytes.
+    assert!(s.ranges.is_compact());
     assert_eq!(s.geometry, LaserGeometry::for_old_format(180, 81.83));
     assert_eq!(s.odometry, Pose2::new(3.0, 2.0, 0.5));
     assert_eq!(s.laser_offset, Pose2::IDENTITY);
@@ -412,8 +414,8 @@ fn nan_odometry_is_an_error_but_nan_ranges_are_no_returns() {
     let Record::Scan(s) = &records[0] else {
         panic!()
     };
-    assert!(s.ranges[0].is_nan() && s.ranges[2] == f64::NEG_INFINITY);
-    assert!(!s.is_return(s.ranges[5]) && s.is_return(s.ranges[7]));
+    assert!(s.ranges.get(0).is_nan() && s.ranges.get(2) == f64::NEG_INFINITY);
+    assert!(!s.is_return(s.ranges.get(5)) && s.is_return(s.ranges.get(7)));
     let n = &stats.no_return_readings;
     assert_eq!((n.nan, n.inf, n.negative, n.zero), (1, 2, 1, 1));
     assert_eq!(n.at_or_above_max_range, 2);

@@ -20,6 +20,7 @@ use super::carmen_parse::{
     offset_param_value, LaserParams, DEFAULT_OLD_FORMAT_MAX_RANGE_M, FRONT_MAX_RANGE_PARAMS,
     FRONT_OFFSET_PARAM, REAR_MAX_RANGE_PARAMS, REAR_OFFSET_PARAM,
 };
+use super::ranges::Ranges;
 use super::record::{LaserGeometry, Param, Scan, ScanSource};
 use crate::geometry::Pose2;
 use std::f64::consts::PI;
@@ -239,7 +240,7 @@ impl<W: Write> CarmenWriter<W> {
         self.w.write_all(b" 0")
     }
 
-    fn write_ranges(&mut self, ranges: &[f64]) -> io::Result<()> {
+    fn write_ranges(&mut self, ranges: &Ranges) -> io::Result<()> {
         for r in ranges {
             write!(self.w, " {r}")?;
         }

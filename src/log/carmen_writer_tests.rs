@@ -59,8 +59,8 @@ fn assert_same_scan(a: &Scan, b: &Scan) {
     // NaN != NaN: compare ranges bit by bit.
     let bits = |s: &Scan| s.ranges.iter().map(|r| r.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&a), bits(&b));
-    a.ranges.clear();
-    b.ranges.clear();
+    a.ranges = Default::default();
+    b.ranges = Default::default();
     assert_eq!(a, b);
 }
 
@@ -102,7 +102,7 @@ fn every_message_type_reads_back_to_the_same_scan() {
     raw.laser_offset = Pose2::IDENTITY;
     raw.odometry = Pose2::new(-7.0, 3.0, -3.0);
     let mut raw_no_beams = raw.clone();
-    raw_no_beams.ranges.clear();
+    raw_no_beams.ranges = Default::default();
     raw_no_beams.source = ScanSource::RawLaser(4);
     let all = [front, front_turned, rear, robot, raw, raw_no_beams];
     let bytes = write_scans(&all);
@@ -266,7 +266,7 @@ fn arb_scan() -> impl Strategy<Value = Scan> {
                 _ => offset,
             };
             Scan {
-                ranges,
+                ranges: ranges.into(),
                 geometry,
                 laser_offset,
                 odometry,

@@ -48,7 +48,7 @@ impl NoReturnCounter {
     /// Counts the readings of `scan`.
     pub fn add(&mut self, scan: &Scan) {
         self.largest_max_range_m = self.largest_max_range_m.max(scan.geometry.max_range_m);
-        for &r in &scan.ranges {
+        for r in &scan.ranges {
             if !(r.is_finite() && r > 0.0) {
                 continue;
             }

@@ -9,6 +9,7 @@ mod input;
 mod max_range;
 mod odometry;
 mod passes;
+mod ranges;
 mod record;
 pub mod ros;
 mod stats;
@@ -21,6 +22,7 @@ pub use max_range::{detect_no_return_range, set_max_range, NoReturnCounter, NoRe
 pub use passes::{
     load_scans, ChunkVisitor, LoadedScans, LogFile, ScanLog, ScanStamp, Scans, PASS_CHUNK_SCANS,
 };
+pub use ranges::{Iter as RangesIter, Ranges};
 pub use record::{
     beam_stride, decimate_scans, decimated_scans, LaserGeometry, Param, Record, Scan, ScanSource,
 };

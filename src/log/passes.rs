@@ -356,7 +356,7 @@ pub fn load_scans(
 
 /// Bytes a scan takes in memory.
 fn scan_bytes(scan: &Scan) -> u64 {
-    let ranges = scan.ranges.capacity() * std::mem::size_of::<f64>();
+    let ranges = scan.ranges.heap_bytes();
     (ranges + scan.host.capacity() + std::mem::size_of::<Scan>()) as u64
 }
 

@@ -1,6 +1,7 @@
 //! What a log holds, independent of its file format: laser scans with their geometry and
 //! odometry, and parameters.
 
+use super::ranges::Ranges;
 use crate::geometry::{Point2, Pose2};
 use serde::{Deserialize, Serialize};
 
@@ -101,7 +102,7 @@ pub fn beam_stride(increment_rad: f64, spacing_rad: f64) -> usize {
 pub struct Scan {
     /// Ranges in metres, one per beam. Non-finite, zero, negative or `>= max_range_m` readings
     /// are "no return" (see [`Scan::is_return`]).
-    pub ranges: Vec<f64>,
+    pub ranges: Ranges,
     /// Beam geometry.
     pub geometry: LaserGeometry,
     /// Pose of the laser on the robot (robot frame).
@@ -139,7 +140,7 @@ impl Scan {
     pub fn decimated(&self, stride: usize) -> Scan {
         let stride = stride.max(1);
         Scan {
-            ranges: self.ranges.iter().step_by(stride).copied().collect(),
+            ranges: self.ranges.step_by(stride),
             geometry: LaserGeometry {
                 angle_increment_rad: self.geometry.angle_increment_rad * stride as f64,
                 ..self.geometry
@@ -170,7 +171,7 @@ impl Scan {
     pub(crate) fn test_flaser(ranges: Vec<f64>, odometry: Pose2, timestamp_s: f64) -> Scan {
         Scan {
             geometry: LaserGeometry::for_old_format(ranges.len(), 81.83),
-            ranges,
+            ranges: ranges.into(),
             laser_offset: Pose2::IDENTITY,
             odometry,
             timestamp_s,
@@ -235,8 +236,8 @@ mod tests {
         scan.line = 7;
         let d = scan.decimated(6);
         assert_eq!(d.ranges.len(), 181);
-        for (j, &r) in d.ranges.iter().enumerate() {
-            assert_eq!(r, scan.ranges[6 * j]);
+        for (j, r) in d.ranges.iter().enumerate() {
+            assert_eq!(r, scan.ranges.get(6 * j));
             let (a, b) = (d.geometry.beam_angle(j), scan.geometry.beam_angle(6 * j));
             assert!((a - b).abs() < 1e-12, "beam {j}: {a} against {b}");
         }

@@ -137,7 +137,7 @@ impl LogStats {
     ) -> PrevScan {
         self.scans += 1;
         self.readings += scan.ranges.len() as u64;
-        for &r in &scan.ranges {
+        for r in &scan.ranges {
             self.no_return_readings.count(r, scan.geometry.max_range_m);
         }
         let t = scan.timestamp_s;

@@ -49,7 +49,7 @@ impl PreparedScan {
         let mut beams = Vec::with_capacity(scan.ranges.len());
         let mut hits = Vec::with_capacity(scan.ranges.len());
         let mut hit_count = 0usize;
-        for (i, &r) in scan.ranges.iter().enumerate() {
+        for (i, r) in scan.ranges.iter().enumerate() {
             if !scan.is_return(r) {
                 continue;
             }

@@ -235,7 +235,7 @@ pub fn simulate(
         let logger_timestamp_s = k as f64 / cfg.motion.scan_rate_hz;
         let timestamp_s = cfg.start_time_s + logger_timestamp_s;
         scans.push(Scan {
-            ranges,
+            ranges: ranges.into(),
             geometry,
             laser_offset: cfg.laser.offset_pose(),
             odometry,
@@ -440,7 +440,7 @@ mod tests {
         for (scan, (_, pose)) in out.scans.iter().zip(&out.truth) {
             let truth = cast_scan(&world, *pose, &geometry, 180, 30.0);
             for (m, t) in scan.ranges.iter().zip(&truth) {
-                assert!(*m <= t + 0.1, "measured {m} longer than true {t}");
+                assert!(m <= t + 0.1, "measured {m} longer than true {t}");
                 close += ((m - t).abs() < 0.06) as usize;
                 total += 1;
             }

@@ -182,7 +182,7 @@ impl<W: Write + Seek> McapWriter<W> {
             scan_time: 0.0,
             range_min: 0.0,
             range_max: g.max_range_m as f32,
-            ranges: scan.ranges.iter().map(|&r| r as f32).collect(),
+            ranges: scan.ranges.iter().map(|r| r as f32).collect(),
             intensities: Vec::new(),
         };
         self.put(0, log_ns, publish_ns, &to_cdr(&laser).map_err(io_error)?)
