@@ -468,16 +468,11 @@ fn odometry_faults_along_a_corridor_are_found_by_climbs_from_the_usual_failures(
     }
 }
 
-/// The fault world with reversals only, each ending with the robot standing 2 s where it
-/// backed to before it drives on (FR079 backs up and then stands or turns on the spot).
-/// The filter takes each reversal's correction at the next processed scans; a skipped
-/// scan's refinement that starts from the correction shared out by scan count puts the
-/// standing scans short of where the robot stood. Measured (simulator seed 3): 0.025 m,
-/// and 0.082 m with the start from the share by motion left out.
-#[test]
-fn reversals_that_end_standing_map_once_skipped_scans_share_the_correction_by_motion() {
-    let b = resimulated("faults", |cfg| {
-        cfg.seed = 3;
+/// The fault world with reversals only (20 per 100 m, 0.6-1.0 m), each ending with the
+/// robot standing 2 s where it backed to, simulated with `seed`.
+fn reversals_ending_standing(seed: u64) -> Bundled {
+    resimulated("faults", |cfg| {
+        cfg.seed = seed;
         cfg.faults = gridslam::sim::FaultsConfig {
             reverse: gridslam::sim::FaultRate {
                 per_100m: 20.0,
@@ -486,8 +481,18 @@ fn reversals_that_end_standing_map_once_skipped_scans_share_the_correction_by_mo
             reverse_pause_s: 2.0,
             ..Default::default()
         };
-    });
-    let (ate, q) = map_and_measure(&b, &MapperConfig::default());
+    })
+}
+
+/// The fault world with reversals only, each ending with the robot standing 2 s where it
+/// backed to before it drives on (FR079 backs up and then stands or turns on the spot).
+/// The filter takes each reversal's correction at the next processed scans; a skipped
+/// scan's refinement that starts from the correction shared out by scan count puts the
+/// standing scans short of where the robot stood. Measured (simulator seed 3): 0.025 m,
+/// and 0.082 m with the start from the share by motion left out.
+#[test]
+fn reversals_that_end_standing_map_once_skipped_scans_share_the_correction_by_motion() {
+    let (ate, q) = map_and_measure(&reversals_ending_standing(3), &MapperConfig::default());
     eprintln!("reversals ending standing: ATE {ate:.4} m, F1 {:.3}", q.f1);
     assert!(ate < 0.045, "ATE {ate} m");
 }
@@ -500,21 +505,13 @@ fn reversals_that_end_standing_map_once_skipped_scans_share_the_correction_by_mo
 /// standing, simulator seed 4, 0.031 / 0.541 m.
 #[test]
 fn a_wide_match_refused_for_its_gain_is_taken_when_the_next_scan_gains_again() {
-    let reversals = resimulated("faults", |cfg| {
-        cfg.seed = 4;
-        cfg.faults = gridslam::sim::FaultsConfig {
-            reverse: gridslam::sim::FaultRate {
-                per_100m: 20.0,
-                size: [0.6, 1.0],
-            },
-            reverse_pause_s: 2.0,
-            ..Default::default()
-        };
-    });
     let cases = [
         ("faults, simulator seed 4", faults_with_sim_seed(4)),
         ("faults, simulator seed 8", faults_with_sim_seed(8)),
-        ("reversals ending standing, simulator seed 4", reversals),
+        (
+            "reversals ending standing, simulator seed 4",
+            reversals_ending_standing(4),
+        ),
     ];
     for (name, b) in &cases {
         let mut cfg = MapperConfig::default();

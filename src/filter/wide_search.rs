@@ -724,53 +724,87 @@ mod tests {
         );
     }
 
-    #[test]
-    fn a_match_refused_for_its_gain_is_taken_when_the_next_scan_gains_again() {
+    /// The room seen from the origin while the odometry jumped 1.2 m and 0.3 rad (beyond
+    /// the hill climb's reach): the field, the grid, the scan, the prediction, and a
+    /// search whose settings ask a little more gain than this one scan's match shows, in
+    /// a log whose usual agreement the match reaches.
+    #[allow(clippy::type_complexity)]
+    fn refused_once(
+        looks: usize,
+    ) -> (
+        LikelihoodField,
+        TiledGrid,
+        Vec<[f32; 2]>,
+        Pose2,
+        WideSearchConfig,
+        WideSearch,
+        f64,
+    ) {
         let (grid, hits) = observed_room();
         let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
-        // The robot stands at the origin for two scans; the odometry jumped 1.2 m and
-        // 0.3 rad before the first (beyond the hill climb's reach), and logs no motion to
-        // the second.
         let predicted = Pose2::new(0.85, 0.85, 0.3);
         let first = search_once(&field, &grid, predicted, &hits);
         let (local, wide) = (first.local_agreement, first.wide_agreement.unwrap());
         assert!(wide > local + 0.1, "{first:?}");
-        // A log whose usual agreement the match reaches, and that asks a little more gain
-        // than this one scan shows.
+        let cfg = WideSearchConfig {
+            min_gain: wide - local + 0.01,
+            looks,
+            ..Default::default()
+        };
+        let search = WideSearch {
+            recent: std::iter::repeat_n(wide, cfg.history).collect(),
+            refused: None,
+        };
+        (
+            field,
+            grid,
+            hits,
+            predicted,
+            cfg,
+            search,
+            wide - local + 0.01,
+        )
+    }
+
+    /// One processed scan of `search`: the same scan at `predicted`, the odometry `step`.
+    fn look(
+        search: &mut WideSearch,
+        cfg: &WideSearchConfig,
+        (field, grid, hits): (&LikelihoodField, &TiledGrid, &[[f32; 2]]),
+        predicted: Pose2,
+        step: Pose2,
+    ) -> WideOutcome {
+        search.run(
+            cfg,
+            &MatcherConfig::default(),
+            &MotionModelConfig::default(),
+            field,
+            grid,
+            predicted,
+            step,
+            hits,
+            hits.len(),
+            0.0,
+        )
+    }
+
+    #[test]
+    fn a_match_refused_for_its_gain_is_taken_when_the_next_scan_gains_again() {
+        // The robot stands at the origin for two scans; the odometry logs no motion to the
+        // second.
         let run_two = |looks: usize| {
-            let cfg = WideSearchConfig {
-                min_gain: wide - local + 0.01,
-                looks,
-                ..Default::default()
-            };
-            let mut search = WideSearch {
-                recent: std::iter::repeat_n(wide, cfg.history).collect(),
-                refused: None,
-            };
-            let mut go = |predicted: Pose2| {
-                search.run(
-                    &cfg,
-                    &MatcherConfig::default(),
-                    &MotionModelConfig::default(),
-                    &field,
-                    &grid,
-                    predicted,
-                    Pose2::IDENTITY,
-                    &hits,
-                    hits.len(),
-                    0.0,
-                )
-            };
-            let a = go(predicted);
+            let (field, grid, hits, predicted, cfg, mut search, needed) = refused_once(looks);
+            let map = (&field, &grid, hits.as_slice());
+            let a = look(&mut search, &cfg, map, predicted, Pose2::IDENTITY);
             // The filter kept its local match: the second prediction is that, not moved.
             let local_pose = hill_climb(&field, predicted, &hits, &MatcherConfig::default()).pose;
-            let b = go(local_pose);
-            (a, b, local_pose)
+            let b = look(&mut search, &cfg, map, local_pose, Pose2::IDENTITY);
+            (a, b, local_pose, needed)
         };
-        let (a, b, local_pose) = run_two(2);
+        let (a, b, local_pose, needed) = run_two(2);
         assert!(a.ran && !a.applied && a.look == 0, "{a:?}");
         assert!(b.applied && b.look == 2, "{b:?}");
-        assert!(b.looks_gain.unwrap() >= wide - local + 0.01, "{b:?}");
+        assert!(b.looks_gain.unwrap() >= needed, "{b:?}");
         let found = local_pose.compose(b.correction.unwrap());
         assert!(
             found.translation_norm() < 0.03 && found.theta.abs() < 0.02,
@@ -780,45 +814,18 @@ mod tests {
         assert!(earlier.translation_norm() < 0.03, "{earlier:?}");
         // Decided at its own scan only, the match is lost, and the next scan (whose local
         // match is as poor) searches afresh and is refused the same way.
-        let (a, b, _) = run_two(1);
+        let (a, b, _, _) = run_two(1);
         assert!(!a.applied && !b.applied && b.look == 0, "{a:?} {b:?}");
     }
 
     #[test]
     fn a_look_where_the_refused_match_does_not_gain_drops_it() {
-        let (grid, hits) = observed_room();
-        let field = LikelihoodField::from_grid(&grid, &FieldConfig::default());
-        let predicted = Pose2::new(0.85, 0.85, 0.3);
-        let first = search_once(&field, &grid, predicted, &hits);
-        let (local, wide) = (first.local_agreement, first.wide_agreement.unwrap());
-        assert!(wide > local + 0.1, "{first:?}");
-        let cfg = WideSearchConfig {
-            min_gain: wide - local + 0.01,
-            looks: 3,
-            ..Default::default()
-        };
-        let mut search = WideSearch {
-            recent: std::iter::repeat_n(wide, cfg.history).collect(),
-            refused: None,
-        };
-        let mut go = |predicted: Pose2, step: Pose2| {
-            search.run(
-                &cfg,
-                &MatcherConfig::default(),
-                &MotionModelConfig::default(),
-                &field,
-                &grid,
-                predicted,
-                step,
-                &hits,
-                hits.len(),
-                0.0,
-            )
-        };
-        assert!(!go(predicted, Pose2::IDENTITY).applied);
+        let (field, grid, hits, predicted, cfg, mut search, _) = refused_once(3);
+        let map = (&field, &grid, hits.as_slice());
+        assert!(!look(&mut search, &cfg, map, predicted, Pose2::IDENTITY).applied);
         // The scan was right after all: the filter's pose is the truth at the next scan,
         // and the refused match, moved by the odometry's step back, is where it was not.
-        let b = go(Pose2::IDENTITY, Pose2::new(0.85, 0.85, 0.3).inverse());
+        let b = look(&mut search, &cfg, map, Pose2::IDENTITY, predicted.inverse());
         assert!(!b.applied && b.look == 0, "{b:?}");
         assert!(search.refused.is_none());
     }
