@@ -614,6 +614,7 @@ fn errors_name_the_file_line_or_flag() {
             "0",
             "backend.relocalisation_lost_fit",
         ),
+        ("--wide-looks", "0", "[1, 10]"),
     ]
     .into_iter()
     .enumerate()

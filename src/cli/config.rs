@@ -553,6 +553,7 @@ const FLAG_OF_KEY: &[(&str, &str)] = &[
     ("wide.history", "--wide-history"),
     ("wide.probe_failures", "--no-wide-probe"),
     ("wide.probe_gain_mads", "--wide-probe-gain"),
+    ("wide.looks", "--wide-looks"),
     ("check.endpoint_tolerance_m", "--check-tolerance"),
     ("check.window_scans", "--check-window"),
     ("check.see_through_margin_m", "--check-margin"),
