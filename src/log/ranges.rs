@@ -56,10 +56,10 @@ impl Ranges {
 
     /// The readings in beam order.
     pub fn iter(&self) -> Iter<'_> {
-        Iter {
-            ranges: self,
-            next: 0,
-        }
+        Iter(match &self.0 {
+            Store::Counts { per_m, counts } => Each::Counts(f64::from(*per_m), counts.iter()),
+            Store::Float(v) => Each::Float(v.iter()),
+        })
     }
 
     /// The readings as a vector.
@@ -149,7 +149,7 @@ impl Default for Ranges {
 
 impl PartialEq<Vec<f64>> for Ranges {
     fn eq(&self, other: &Vec<f64>) -> bool {
-        self.len() == other.len() && self.iter().zip(other).all(|(a, &b)| a == b)
+        self.iter().eq(other.iter().copied())
     }
 }
 
@@ -157,15 +157,20 @@ impl PartialEq<Vec<f64>> for Ranges {
 /// they are held.
 impl PartialEq for Ranges {
     fn eq(&self, other: &Self) -> bool {
-        self.len() == other.len() && self.iter().zip(other.iter()).all(|(a, b)| a == b)
+        self.iter().eq(other.iter())
     }
 }
 
-/// The readings of a [`Ranges`], in beam order.
+/// The readings of a [`Ranges`], in beam order: the store is matched once, not per
+/// reading.
 #[derive(Debug, Clone)]
-pub struct Iter<'a> {
-    ranges: &'a Ranges,
-    next: usize,
+pub struct Iter<'a>(Each<'a>);
+
+#[derive(Debug, Clone)]
+enum Each<'a> {
+    /// The counts per metre, and the counts.
+    Counts(f64, std::slice::Iter<'a, u16>),
+    Float(std::slice::Iter<'a, f64>),
 }
 
 impl Iterator for Iter<'_> {
@@ -173,15 +178,17 @@ impl Iterator for Iter<'_> {
 
     #[inline]
     fn next(&mut self) -> Option<f64> {
-        (self.next < self.ranges.len()).then(|| {
-            self.next += 1;
-            self.ranges.get(self.next - 1)
-        })
+        match &mut self.0 {
+            Each::Counts(per_m, counts) => counts.next().map(|&k| f64::from(k) / *per_m),
+            Each::Float(v) => v.next().copied(),
+        }
     }
 
     fn size_hint(&self) -> (usize, Option<usize>) {
-        let n = self.ranges.len() - self.next;
-        (n, Some(n))
+        match &self.0 {
+            Each::Counts(_, counts) => counts.size_hint(),
+            Each::Float(v) => v.size_hint(),
+        }
     }
 }
 
